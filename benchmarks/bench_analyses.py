@@ -25,8 +25,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bogie.ride import ride_response, ride_response_naive  # noqa: E402
-from bogie.stability import critical_speed, critical_speed_fixed_scan, critical_speed_map  # noqa: E402
+from bogie.analysis.ride import ride_response, ride_response_naive  # noqa: E402
+from bogie.analysis.stability import (  # noqa: E402
+    critical_speed,
+    critical_speed_fixed_scan,
+    critical_speed_map,
+)
 from vehicle_fmu.assembly import build_vehicle  # noqa: E402
 from vehicle_fmu.parameters import vehicle_parameters, with_values  # noqa: E402
 

@@ -23,9 +23,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bogie.build import build_fmus  # noqa: E402
-from bogie.master import Master  # noqa: E402
-from bogie.scenarios import default_scenario  # noqa: E402
+from bogie.cosim.build import build_fmus  # noqa: E402
+from bogie.cosim.master import Master  # noqa: E402
+from bogie.cosim.scenarios import default_scenario  # noqa: E402
 
 NOOP = {"vehicle": "NoopVehicle", "track": "NoopTrack", "controller": "NoopController"}
 
@@ -37,7 +37,7 @@ def build_noop(dest: Path) -> dict:
     out = {}
     for comp, model in NOOP.items():
         script = here / f"noop_{comp}_slave.py"
-        out[comp] = FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / "fmu_contracts"])
+        out[comp] = FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / "bogie_core"])
     return out
 
 

@@ -22,7 +22,7 @@ Every controller is a step function with explicit state::
     new_state, outputs = step(params, state, inputs, t, h)
 
 ``inputs`` and ``outputs`` are dicts keyed by the variable names of the
-controller contract (:data:`fmu_contracts.CONTROLLER`); ``params`` and
+controller contract (:data:`bogie_core.contracts.CONTROLLER`); ``params`` and
 ``state`` are small frozen dataclasses; ``t`` is the communication point at
 the start of the step [s] and ``h`` the step size [s]; the outputs are the
 values at ``t + h``. The inputs are the values at ``t`` (what a co-simulation
@@ -79,14 +79,25 @@ import numbers
 from dataclasses import dataclass, field, fields
 from typing import Callable, Mapping
 
-from fmu_contracts import (
-    COMMAND_FREE, COMMAND_LOCK, CONTROLLER, JOINT_B_FREE, JOINT_B_LOCKED, JOINT_B_RESTORING, LEVER_SLOTS,
-    MODE_CONVENTIONAL, MODE_PERFECT_STEERING, MODE_RESTORING, Variable, by_name,
+from bogie_core.contracts import (
+    COMMAND_FREE,
+    COMMAND_LOCK,
+    CONTROLLER,
+    JOINT_B_FREE,
+    JOINT_B_LOCKED,
+    JOINT_B_RESTORING,
+    LEVER_SLOTS,
+    MODE_CONVENTIONAL,
+    MODE_PERFECT_STEERING,
+    MODE_RESTORING,
+    Variable,
+    by_name,
 )
+from bogie_core.errors import BogieError, ParameterError
 
 __all__ = [
     "BOGIES", "SLOT_BOGIE", "BOGIE_SLOTS", "L0", "INPUT_NAMES", "OUTPUT_NAMES",
-    "ControllerError", "ControllerParameterError", "ControllerInputError",
+    "BogieError", "ParameterError", "ParameterError",
     "RestoringParams", "CurveDetectionParams", "CurvaturePreviewParams",
     "NoState", "DetectorState", "CurveDetectionState", "CurvaturePreviewState",
     "restoring_force", "bogie_locked", "update_detector", "default_inputs", "check_inputs",
@@ -130,30 +141,6 @@ def radius_for_yaw(yaw: float, l0: float = L0) -> float:
 
 
 # ------------------------------------------------------------------------------------------ errors
-class ControllerError(Exception):
-    """Base class of the errors the controllers raise on purpose."""
-
-
-class ControllerParameterError(ControllerError, ValueError):
-    """Invalid controller parameters; ``problems`` lists every problem found (all at once)."""
-
-    def __init__(self, problems):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = list(problems)
-        super().__init__("; ".join(self.problems))
-
-
-class ControllerInputError(ControllerError, ValueError):
-    """Invalid inputs or step arguments; ``problems`` lists every problem found."""
-
-    def __init__(self, problems):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = list(problems)
-        super().__init__("; ".join(self.problems))
-
-
 # -------------------------------------------------------------------------------------- parameters
 def _param(default, unit, description, check):
     """A parameter field: ``check`` is 'positive' or 'nonnegative'; unit and description go to the FMU."""
@@ -185,7 +172,7 @@ class RestoringParams:
 
     Raises
     ------
-    ControllerParameterError
+    ParameterError
         Listing every invalid value (non-numeric, non-finite, out of range).
     """
 
@@ -196,7 +183,7 @@ class RestoringParams:
     def __post_init__(self):
         problems = self._problems()
         if problems:
-            raise ControllerParameterError(problems)
+            raise ParameterError(problems)
         for f in fields(self):
             object.__setattr__(self, f.name, float(getattr(self, f.name)))
 
@@ -465,7 +452,7 @@ def check_inputs(inputs: Mapping, t: float = 0.0, h: float = 0.0) -> None:
 
     Raises
     ------
-    ControllerInputError
+    ParameterError
         Listing every missing input, non-finite Real input, unknown joint-B state, and a
         non-finite ``t`` or negative/non-finite ``h``.
     """
@@ -494,7 +481,7 @@ def check_inputs(inputs: Mapping, t: float = 0.0, h: float = 0.0) -> None:
         elif inputs[name] not in _JOINT_B_STATES or isinstance(inputs[name], bool):
             problems.append(f"input {name} must be 0 (free), 1 (restoring) or 2 (locked), got {inputs[name]!r}")
     if problems:
-        raise ControllerInputError(problems)
+        raise ParameterError(problems)
 
 
 def _lever_outputs(params: RestoringParams, free_tl: bool, free_tr: bool, inputs: Mapping) -> dict:
@@ -548,7 +535,7 @@ def curve_detection(params: CurveDetectionParams, state: CurveDetectionState, in
 
     Raises
     ------
-    ControllerInputError
+    ParameterError
         On missing or invalid inputs.
     """
     check_inputs(inputs, t, h)
@@ -661,7 +648,7 @@ class Controller:
 
     @property
     def extra_parameters(self) -> tuple:
-        """The parameters beyond the contract, as :class:`fmu_contracts.Variable` (Real, fixed)."""
+        """The parameters beyond the contract, as :class:`bogie_core.contracts.Variable` (Real, fixed)."""
         return tuple(Variable(f.name, "Real", "parameter", f.metadata["unit"], f.metadata["description"],
                               f.default)
                      for f in fields(self.params_type) if not f.metadata.get("contract"))
@@ -671,7 +658,7 @@ class Controller:
 
         Raises
         ------
-        ControllerParameterError
+        ParameterError
         """
         values = dict(values or {})
         values.update(overrides)
@@ -747,4 +734,4 @@ CURVATURE_PREVIEW = Controller(
     lambda s: (s.leading.on_curve, s.trailing_on_curve))
 
 CONTROLLERS = {c.model_name: c for c in (CURVE_DETECTION, ALWAYS_LOCKED, ALWAYS_FREE, CURVATURE_PREVIEW)}
-"""FMU model name -> :class:`Controller` (the keys match ``bogie.build.CONTROLLERS``)."""
+"""FMU model name -> :class:`Controller` (the keys match ``bogie.cosim.build.CONTROLLERS``)."""

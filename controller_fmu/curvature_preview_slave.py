@@ -5,7 +5,7 @@ leading bogie's switches bogie_spacing / speed later.
 
 A thin pythonfmu 0.7.0 slave: the logic is in :mod:`controller_fmu.slave_base`,
 the step function is :func:`controller_fmu.controllers.curvature_preview`. Build it with
-``bogie.build.build_fmu("ControllerCurvaturePreview", dest)``.
+``bogie.cosim.build.build_fmu("ControllerCurvaturePreview", dest)``.
 
 The script imports ``slave_base`` as a module (not the base class), so this is the
 only Fmi2Slave class in its namespace: pythonfmu picks the model class as the

@@ -7,7 +7,7 @@ subclass with the longest MRO among the script module's members, so the
 scripts import this *module* (``from controller_fmu import slave_base``), not
 the base class itself: the script's namespace then holds exactly one class.
 
-What the base class does (pythonfmu facts in ``fmu_contracts.slave_support``):
+What the base class does (pythonfmu facts in ``bogie_core.slave_kit``):
 
 * registers the CONTROLLER contract and then the controller's extra parameters
   (value references in that order), all backed by one value store;
@@ -34,9 +34,14 @@ import sys
 
 from pythonfmu import Fmi2Slave
 
-from fmu_contracts import CONTROLLER
-from fmu_contracts.slave_support import ContractValues, guard_library_exit, log_error, log_info, register_contract
-
+from bogie_core.contracts import CONTROLLER
+from bogie_core.slave_kit import (
+    ContractValues,
+    guard_library_exit,
+    log_error,
+    log_info,
+    register_contract,
+)
 from controller_fmu.controllers import BOGIES, INPUT_NAMES, Controller
 
 __all__ = ["ControllerSlave", "STATE_FORMAT"]
@@ -122,7 +127,7 @@ class ControllerSlave(Fmi2Slave):
             self._params = self._ctrl.make_params(self._store.values)
             self._state = self._ctrl.initial_state(self._params)
             self._config_error = None
-        except Exception as exc:  # noqa: BLE001 -- ControllerParameterError or worse
+        except Exception as exc:  # noqa: BLE001 -- ParameterError or worse
             self._params = self._state = None
             self._config_error = f"invalid parameters: {exc}"
             if log:

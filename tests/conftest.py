@@ -7,7 +7,7 @@ import pytest
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
     """All six FMUs built once per session: {model name: path}."""
-    from bogie.build import build_fmus
+    from bogie.cosim.build import build_fmus
 
     dest = tmp_path_factory.mktemp("fmus")
     saved = list(sys.path)

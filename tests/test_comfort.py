@@ -1,4 +1,4 @@
-"""Tests of bogie.comfort: ISO 2631-1 W_d weighting and the ride indices of
+"""Tests of bogie.analysis.comfort: ISO 2631-1 W_d weighting and the ride indices of
 Li, thesis, Eq. (5-7), (5-16), (5-17) and Table 5.1."""
 
 import sys
@@ -8,22 +8,20 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from bogie_core.errors import ParameterError  # noqa: E402
+
 try:
-    from bogie import comfort
+    from bogie.analysis import comfort
 except ImportError:  # pytest run from outside the project root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from bogie import comfort
+    from bogie.analysis import comfort
 
-from bogie.comfort import (
+from bogie.analysis.comfort import (
     THIRD_OCTAVE_CENTRES,
     THIRD_OCTAVE_EDGES,
     THIRD_OCTAVE_NOMINAL,
     THIRD_OCTAVE_W,
     THIRD_OCTAVE_WEIGHTS,
-    BandError,
-    FrequencyGridError,
-    SampleRateError,
-    SpectrumError,
     apply_wd,
     band_proportions,
     band_rms,
@@ -110,9 +108,9 @@ def test_wd_weighting_shape_and_limits():
     f = np.array([[0.5, 1.0], [2.0, 4.0]])
     assert wd_weighting(f).shape == (2, 2)
     assert wd_weighting(1.0) == pytest.approx(1.011, abs=0.001)
-    with pytest.raises(FrequencyGridError, match="non-negative"):
+    with pytest.raises(ParameterError, match="non-negative"):
         wd_weighting(-1.0)
-    with pytest.raises(FrequencyGridError, match="finite"):
+    with pytest.raises(ParameterError, match="finite"):
         wd_weighting([1.0, np.nan])
 
 
@@ -197,7 +195,7 @@ def test_band_selection_23_iso_comfort_bands():
     assert sel.sum() == 23
     assert a_w == pytest.approx(np.sqrt(np.sum((THIRD_OCTAVE_W[sel] * a_i[sel]) ** 2)), rel=1e-12)
     assert a_w < weighted_rms_third_octave(f, psd)
-    with pytest.raises(BandError, match="fmin"):
+    with pytest.raises(ParameterError, match="fmin"):
         weighted_rms_third_octave(f, psd, fmin=10, fmax=1)
 
 
@@ -230,11 +228,11 @@ def test_band_proportions_single_band():
     f = np.linspace(0.0, 20.0, 2001)
     psd = np.where((f > 1.0) & (f < 2.0), 1.0, 0.0)
     np.testing.assert_allclose(band_proportions(f, psd), [0.0, 1.0, 0.0], atol=1e-12)
-    with pytest.raises(SpectrumError, match="zero"):
+    with pytest.raises(ParameterError, match="zero"):
         band_proportions(f, np.where(f > 15, 1.0, 0.0))
-    with pytest.raises(BandError, match="contiguous"):
+    with pytest.raises(ParameterError, match="contiguous"):
         band_proportions(f, psd, bands=((0.1, 0.3), (0.315, 4.0)))
-    with pytest.raises(BandError, match="low < high"):
+    with pytest.raises(ParameterError, match="low < high"):
         band_proportions(f, psd, bands=((0.3, 0.1),))
 
 
@@ -253,7 +251,7 @@ def test_mean_band_ratios_phi3_is_band3():
     psds = rng.uniform(0, 1, (3, f.size))
     thetas = np.array([band_proportions(f, p) for p in psds])
     np.testing.assert_allclose(mean_band_ratios(f, psds), thetas.mean(axis=0), rtol=1e-12)
-    with pytest.raises(SpectrumError, match="2-D"):
+    with pytest.raises(ParameterError, match="2-D"):
         mean_band_ratios(f, psds[0])
 
 
@@ -296,11 +294,11 @@ def test_apply_wd_axis_and_errors():
     y = apply_wd(x, fs)
     assert y.shape == x.shape
     np.testing.assert_allclose(apply_wd(x.T, fs, axis=0), y.T, rtol=1e-12, atol=1e-15)
-    with pytest.raises(SampleRateError, match="include_lowpass"):
+    with pytest.raises(ParameterError, match="include_lowpass"):
         continuous_wd_filter_sos(150.0)
-    with pytest.raises(SampleRateError, match="positive"):
+    with pytest.raises(ParameterError, match="positive"):
         continuous_wd_filter_sos(-1.0)
-    with pytest.raises(SpectrumError, match="finite"):
+    with pytest.raises(ParameterError, match="finite"):
         apply_wd([0.0, np.nan], fs)
 
 
@@ -309,17 +307,15 @@ def test_apply_wd_axis_and_errors():
 # --------------------------------------------------------------------------
 def test_input_errors_name_the_culprit():
     f = np.array([0.1, 1.0, 2.0, 3.0])
-    with pytest.raises(SpectrumError, match="psd has 3 values but f has 4"):
+    with pytest.raises(ParameterError, match="psd has 3 values but f has 4"):
         weighted_rms_third_octave(f, [1.0, 1.0, 1.0])
-    with pytest.raises(FrequencyGridError, match="f must be increasing"):
+    with pytest.raises(ParameterError, match="f must be increasing"):
         weighted_rms_continuous([0.1, 2.0, 1.0, 3.0], [1.0] * 4)
-    with pytest.raises(FrequencyGridError, match="non-negative"):
+    with pytest.raises(ParameterError, match="non-negative"):
         band_proportions([-1.0, 1.0, 2.0, 3.0], [1.0] * 4)
-    with pytest.raises(SpectrumError, match=r"psd\[2\]"):
+    with pytest.raises(ParameterError, match=r"psd\[2\]"):
         third_octave_band_rms(f, [1.0, 1.0, -1.0, 1.0])
-    with pytest.raises(FrequencyGridError, match="1-D"):
+    with pytest.raises(ParameterError, match="1-D"):
         weighted_rms_third_octave(np.ones((2, 2)), np.ones((2, 2)))
     # All are ValueError subclasses.
-    assert issubclass(comfort.ComfortError, ValueError)
-    for cls in (FrequencyGridError, SpectrumError, BandError, SampleRateError):
-        assert issubclass(cls, comfort.ComfortError)
+    assert issubclass(ParameterError, ValueError)  # the one input-error class of bogie_core.errors

@@ -19,19 +19,41 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bogie_core.errors import ParameterError  # noqa: E402
+
 _ROOT = Path(__file__).resolve().parent.parent
-if str(_ROOT) not in sys.path:  # run from any cwd (the editable install predates fmu_contracts)
+if str(_ROOT) not in sys.path:  # run from any cwd (the editable install predates bogie_core.contracts)
     sys.path.insert(0, str(_ROOT))
 
-from fmu_contracts import (  # noqa: E402
-    COMMAND_FREE, COMMAND_LOCK, CONTROLLER, JOINT_B_FREE, JOINT_B_LOCKED, JOINT_B_RESTORING, LEVER_SLOTS,
-    MODE_CONVENTIONAL, MODE_PERFECT_STEERING, MODE_RESTORING,
+from bogie_core.contracts import (  # noqa: E402
+    COMMAND_FREE,
+    COMMAND_LOCK,
+    CONTROLLER,
+    JOINT_B_FREE,
+    JOINT_B_LOCKED,
+    JOINT_B_RESTORING,
+    LEVER_SLOTS,
+    MODE_CONVENTIONAL,
+    MODE_PERFECT_STEERING,
+    MODE_RESTORING,
 )
 from controller_fmu.controllers import (  # noqa: E402
-    ALWAYS_FREE, ALWAYS_LOCKED, CONTROLLERS, CURVATURE_PREVIEW, CURVE_DETECTION, OUTPUT_NAMES,
-    ControllerInputError, ControllerParameterError, CurvaturePreviewParams, CurveDetectionParams,
-    RestoringParams, always_free, always_locked, bogie_locked, curve_detection,
-    default_inputs, radius_for_yaw, restoring_force,
+    ALWAYS_FREE,
+    ALWAYS_LOCKED,
+    CONTROLLERS,
+    CURVATURE_PREVIEW,
+    CURVE_DETECTION,
+    OUTPUT_NAMES,
+    CurvaturePreviewParams,
+    CurveDetectionParams,
+    RestoringParams,
+    always_free,
+    always_locked,
+    bogie_locked,
+    curve_detection,
+    default_inputs,
+    radius_for_yaw,
+    restoring_force,
 )
 
 H = 0.01  # s
@@ -122,16 +144,16 @@ def test_parameter_validation_reports_every_problem():
     with pytest.raises(ValueError) as err:
         CurveDetectionParams(actuator_capacity=-1.0, d=float("nan"), unlock_yaw=3e-3, relock_yaw=4e-3,
                              dwell_time=-0.1, restoring_gain="x")
-    assert isinstance(err.value, ControllerParameterError)
+    assert isinstance(err.value, ParameterError)
     msg = str(err.value)
     for name in ("actuator_capacity", "restoring_gain", "d ", "relock_yaw", "dwell_time"):
         assert name in msg
     assert len(err.value.problems) == 5
-    with pytest.raises(ControllerParameterError, match="relock_curvature.*unlock_curvature"):
+    with pytest.raises(ParameterError, match="relock_curvature.*unlock_curvature"):
         CurvaturePreviewParams(unlock_curvature=1e-4, relock_curvature=2e-4)
-    with pytest.raises(ControllerParameterError, match="speed"):
+    with pytest.raises(ParameterError, match="speed"):
         CurvaturePreviewParams(speed=0.0)
-    with pytest.raises(ControllerParameterError, match="actuator_capacity"):
+    with pytest.raises(ParameterError, match="actuator_capacity"):
         RestoringParams(actuator_capacity=math.inf)
 
 
@@ -148,15 +170,15 @@ def test_extra_parameters_have_units_and_match_defaults():
 def test_invalid_inputs_are_rejected_with_names():
     p, s = CurveDetectionParams(), CURVE_DETECTION.initial_state()
     u = default_inputs()
-    with pytest.raises(ControllerInputError, match="relative_yaw_TL"):
+    with pytest.raises(ParameterError, match="relative_yaw_TL"):
         curve_detection(p, s, {**u, "relative_yaw_TL": float("nan")}, 0.0, H)
-    with pytest.raises(ControllerInputError, match="jointB_state_L3"):
+    with pytest.raises(ParameterError, match="jointB_state_L3"):
         curve_detection(p, s, {**u, "jointB_state_L3": 5}, 0.0, H)
-    with pytest.raises(ControllerInputError, match="h must"):
+    with pytest.raises(ParameterError, match="h must"):
         always_locked(RestoringParams(), ALWAYS_LOCKED.initial_state(), u, 0.0, -H)
     missing = dict(u)
     del missing["lever_angle_L2"]
-    with pytest.raises(ControllerInputError, match="missing input lever_angle_L2"):
+    with pytest.raises(ParameterError, match="missing input lever_angle_L2"):
         always_free(RestoringParams(), ALWAYS_FREE.initial_state(), missing, 0.0, H)
 
 
@@ -362,7 +384,7 @@ def _recorded_sequence():
 @pytest.fixture(scope="session")
 def controller_fmus(built_fmus):
     """The four controller FMUs (built once per session in conftest.py): {model name: path}."""
-    from bogie.build import CONTROLLERS as NAMES
+    from bogie.cosim.build import CONTROLLERS as NAMES
 
     return {n: str(built_fmus[n]) for n in NAMES}
 

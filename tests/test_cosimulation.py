@@ -11,11 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bogie.cosim_plots import read_results
-from bogie.curving import steady_curving
-from bogie.master import CoSimulationError, Master, MasterError, check_system
-from bogie.monolithic import simulate_monolithic
-from bogie.scenarios import CONTROLLER_FMUS, default_scenario, standard_system, with_controller
+from bogie.analysis.curving import steady_curving
+from bogie.cosim.master import Master, check_system
+from bogie.cosim.plots import read_results
+from bogie.cosim.scenarios import (
+    CONTROLLER_FMUS,
+    default_scenario,
+    standard_system,
+    with_controller,
+)
+from bogie.verification.monolithic import simulate_monolithic
+from bogie_core.errors import CoSimulationError, SystemDescriptionError
 from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import vehicle_parameters
 
@@ -68,7 +74,7 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
     # pythonfmu 0.7.0 releases the library's static Python state twice at process exit (the static
     # destructor, then finalizePythonInterpreter on the destroyed pointer): a read and write of freed memory
     # that, depending on the heap, aborts the host after its work is done ("corrupted double-linked list").
-    # fmu_contracts.slave_support.guard_library_exit releases it once at interpreter exit. Checked under
+    # bogie_core.slave_kit.guard_library_exit releases it once at interpreter exit. Checked under
     # valgrind (the abort itself depends on the heap layout): with the guard no invalid access is left in
     # finalizePythonInterpreter; with its registry emptied (the unguarded library) valgrind reports one,
     # so the check can see the defect.
@@ -85,7 +91,7 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
             s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
             s.exitInitializationMode(); s.doStep(0.0, 0.001); s.terminate(); s.freeInstance()
             if {disable_guard!r}:
-                sys.modules["fmu_contracts.slave_support"]._LIBRARIES_TO_RELEASE.clear()
+                sys.modules["bogie_core.slave_kit"]._LIBRARIES_TO_RELEASE.clear()
         """)
 
     env = {**os.environ, "PYTHONMALLOC": "malloc"}
@@ -208,8 +214,8 @@ def test_default_scenario_unlocks_and_relocks(fmu_dir, tmp_path):
 def test_exported_ssp_runs_in_ecos_and_matches(fmu_dir, tmp_path):
     # Issue 3: the exported SSP runs unchanged in Ecos; its time series match our master's within 1e-6 relative.
     pytest.importorskip("ecospy", reason="ecospy not installed")
-    from bogie.ecos_runner import run_ssp_in_ecos
-    from bogie.ssp import write_ssp
+    from bogie.cosim.ssp import write_ssp
+    from bogie.verification.ecos_runner import run_ssp_in_ecos
 
     system = default_scenario(fmu_dir, start_distance=180.0, stop_time=3.0)
     ssp = write_ssp(system, tmp_path / "default.ssp")
@@ -300,7 +306,7 @@ def test_same_seed_runs_are_bit_identical(fmu_dir, tmp_path):
 def test_missing_interface_variables_are_all_named(fmu_dir, built_fmus):
     # a track FMU where the controller should be: every missing controller variable is listed before the run
     system = with_controller(default_scenario(fmu_dir), built_fmus["BogieTrack"])
-    with pytest.raises(MasterError) as exc:
+    with pytest.raises(SystemDescriptionError) as exc:
         run(system, "/nonexistent-never-written")
     msg = str(exc.value)
     for var in ("jointB_command_L1", "restoring_force_L4", "mode_TR", "relative_yaw_TL"):

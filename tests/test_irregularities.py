@@ -4,24 +4,37 @@ Each test compares with an analytic value or an independent quadrature and
 states its tolerance and source.
 """
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import integrate
 
-import sys
-from pathlib import Path
+from bogie_core.errors import ParameterError  # noqa: E402
 
 try:
     import track_fmu  # noqa: F401
 except ImportError:  # pytest run from outside the project root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from track_fmu import (DEFAULT_BAND, FRA_OMEGA_C, IrregularityField,
-                       IrregularitySourceError, SpectralSeries, alignment_psd,
-                       crosslevel_psd, fra_alignment_psd, fra_crosslevel_psd,
-                       psd_variance, synthesise_irregularity, temporal_psd,
-                       thesis_alignment_psd, thesis_alignment_psd_si,
-                       thesis_crosslevel_psd, thesis_crosslevel_psd_si)
+from track_fmu import (
+    DEFAULT_BAND,
+    FRA_OMEGA_C,
+    IrregularityField,
+    SpectralSeries,
+    alignment_psd,
+    crosslevel_psd,
+    fra_alignment_psd,
+    fra_crosslevel_psd,
+    psd_variance,
+    synthesise_irregularity,
+    temporal_psd,
+    thesis_alignment_psd,
+    thesis_alignment_psd_si,
+    thesis_crosslevel_psd,
+    thesis_crosslevel_psd_si,
+)
 
 A, P1C, P2C, P1A, P2A = 0.3e-4, 7.1e-3, 4.0e-2, 10.0e-3, 5.6e-2  # Li, thesis, Table 2.3
 
@@ -109,9 +122,9 @@ def test_temporal_psd_eq_2_37():
 
 def test_bad_source_is_named():
     for bad in ["fra7", "FRA6", "", None, "class6"]:
-        with pytest.raises(IrregularitySourceError, match=repr(bad).replace("(", r"\(")):
+        with pytest.raises(ParameterError, match=repr(bad).replace("(", r"\(")):
             alignment_psd(0.1, bad)
-    with pytest.raises(IrregularitySourceError, match="'rail'"):
+    with pytest.raises(ParameterError, match="'rail'"):
         crosslevel_psd(0.1, "fra6", quantity="rail")
     with pytest.raises(ValueError, match="fra0"):
         IrregularityField.from_source("fra0", 1)

@@ -1,4 +1,4 @@
-"""Tests of bogie.ride: frequency-domain ride response (Li, thesis, §2.7, §5.1,
+"""Tests of bogie.analysis.ride: frequency-domain ride response (Li, thesis, §2.7, §5.1,
 §5.3.1) verified against an independent time-domain simulation of the same
 linear model, against the thesis's own per-frequency formulation, and against
 analytic limits."""
@@ -13,17 +13,26 @@ import numpy as np
 import pytest
 
 try:
-    from bogie import ride
+    from bogie.analysis import ride
 except ImportError:  # pytest run from outside the project root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from bogie import ride
+    from bogie.analysis import ride
 
-from bogie import comfort
-from bogie.ride import (KMH, MG, POINTS, STROKES, ride_response, ride_response_naive,
-                        simulate_ride_time_domain, transfer_functions, wheelset_delays)
-from track_fmu.irregularities import IrregularityField, IrregularitySourceError
+from bogie.analysis import comfort
+from bogie.analysis.ride import (
+    KMH,
+    MG,
+    POINTS,
+    STROKES,
+    ride_response,
+    ride_response_naive,
+    simulate_ride_time_domain,
+    transfer_functions,
+    wheelset_delays,
+)
+from bogie_core.errors import InstabilityError, ParameterError
+from track_fmu.irregularities import IrregularityField
 from vehicle_fmu.assembly import build_vehicle
-from vehicle_fmu.errors import InstabilityError, ParameterError
 from vehicle_fmu.parameters import vehicle_parameters
 from vehicle_fmu.topology import DOF_INDEX, DOF_NAMES, make_bodies
 
@@ -71,7 +80,7 @@ def _rel(a, b):
 # * FOH: the input is treated as linear between samples, which attenuates a
 #   component at f by about (pi f dt)^2/3: 1.3e-5 at 1 Hz, 1.3e-3 at 10 Hz.
 # * the digital W_d filter (bilinear, prewarped) is within 0.13 % of |W_d|
-#   below 10 Hz at 500 Hz sampling (bogie.comfort).
+#   below 10 Hz at 500 Hz sampling (bogie.analysis.comfort).
 # Sum < 1 %, so 1.5 % is a safe tolerance that still catches any error of
 # a factor (sqrt 2, 2 pi, v, the one-sided convention) or of a delay sign
 # (the printed Eq. (2-42) sign changes C by 20 %, see below).
@@ -299,9 +308,9 @@ def test_bad_conicity(conicity):
 
 
 def test_bad_track_and_band():
-    with pytest.raises(IrregularitySourceError, match="nope"):
+    with pytest.raises(ParameterError, match="nope"):
         ride_response(MODEL_1, SPEED_KMH, CONICITY, track="nope")
-    with pytest.raises(IrregularitySourceError):
+    with pytest.raises(ParameterError):
         simulate_ride_time_domain(MODEL_1, SPEED_KMH, CONICITY, track="fra9", duration=10.0)
     with pytest.raises(ParameterError, match="f_max"):
         ride_response(MODEL_1, SPEED_KMH, CONICITY, f_min=10.0, f_max=1.0)

@@ -1,4 +1,4 @@
-"""Tests of bogie.ssp (system description <-> SSP 1.0) and bogie.ecos_runner.
+"""Tests of bogie.cosim.ssp (system description <-> SSP 1.0) and bogie.verification.ecos_runner.
 
 Uses the real track FMU (BogieTrack) and a tiny probe FMU built here (inputs and
 outputs of every type, so that connections of each type can be written). The
@@ -19,13 +19,26 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
+from bogie_core.errors import SystemDescriptionError  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # fmu_contracts is not in the (older) editable install
+if str(ROOT) not in sys.path:  # bogie_core.contracts is not in the (older) editable install
     sys.path.insert(0, str(ROOT))
 
-from bogie.ssp import (OSP_NS, PSB_NS, SSC_NS, SSD_FILE, SSD_NS, SSV_NS, Component, Connection,  # noqa: E402
-                       SSPError, SystemDescription, read_ssp, write_ssp)
-from fmu_contracts import TRACK  # noqa: E402
+from bogie.cosim.ssp import (  # noqa: E402
+    OSP_NS,
+    PSB_NS,
+    SSC_NS,
+    SSD_FILE,
+    SSD_NS,
+    SSV_NS,
+    Component,
+    Connection,
+    SystemDescription,
+    read_ssp,
+    write_ssp,
+)
+from bogie_core.contracts import TRACK  # noqa: E402
 
 TRACK_OUTPUTS = [v.name for v in TRACK if v.causality == "output"]
 TRACK_TYPES = {v.name: v.type for v in TRACK}
@@ -181,7 +194,7 @@ def test_written_ssd_has_what_ecos_and_libcosim_need(fmus, tmp_path):
 
 # =========================================================================== invalid systems
 def test_system_description_lists_every_problem():
-    with pytest.raises(SSPError) as err:
+    with pytest.raises(SystemDescriptionError) as err:
         SystemDescription("S", [Component("a", "a.fmu"), Component("a", "b.fmu"), Component("x::y", "c.fmu")],
                           [("a", "y", "ghost", "u"), ("a", "y", "a", "u"), ("a", "z", "a", "u")],
                           step_size=0.0, stop_time=-1.0, algorithm="newton", order=("a", "b"))
@@ -204,7 +217,7 @@ def test_write_ssp_lists_every_problem(fmus, tmp_path):
          Connection("t", "distance", "p", "k_in"),     # Real -> Integer
          Connection("p", "y", "t", "curvature")],      # end is an output
         step_size=0.01, stop_time=1.0)
-    with pytest.raises(SSPError) as err:
+    with pytest.raises(SystemDescriptionError) as err:
         write_ssp(system, tmp_path / "bad.ssp")
     msg = str(err.value)
     for culprit in ("parameter 'speed'", "parameter 'no_such_param'", "parameter 'seed'", "parameter 'flag'",
@@ -224,14 +237,14 @@ def good_ssp(fmus, tmp_path):
 @pytest.mark.fmi
 def test_read_ssp_not_a_zip_no_ssd_malformed_xml(good_ssp, tmp_path):
     (tmp_path / "junk.ssp").write_text("not a zip")
-    with pytest.raises(SSPError, match="not a zip archive"):
+    with pytest.raises(SystemDescriptionError, match="not a zip archive"):
         read_ssp(tmp_path / "junk.ssp", tmp_path / "x")
-    with pytest.raises(SSPError, match="SystemStructure.ssd missing"):
+    with pytest.raises(SystemDescriptionError, match="SystemStructure.ssd missing"):
         read_ssp(rezip(good_ssp, tmp_path / "nossd.ssp", drop=(SSD_FILE,)), tmp_path / "x")
-    with pytest.raises(SSPError, match=r"malformed XML at line \d+, column \d+"):
+    with pytest.raises(SystemDescriptionError, match=r"malformed XML at line \d+, column \d+"):
         read_ssp(rezip(good_ssp, tmp_path / "bad.ssp", edit_ssd=lambda t: t.replace("</ssd:Elements>", "")),
                  tmp_path / "x")
-    with pytest.raises(SSPError, match="not found"):
+    with pytest.raises(SystemDescriptionError, match="not found"):
         read_ssp(tmp_path / "nothing.ssp", tmp_path / "x")
 
 
@@ -246,7 +259,7 @@ def test_read_ssp_reports_all_problems_at_once(good_ssp, tmp_path):
         return t
 
     bad = rezip(good_ssp, tmp_path / "bad.ssp", edit_ssd=edit, drop=("resources/SspProbe.fmu",))
-    with pytest.raises(SSPError) as err:
+    with pytest.raises(SystemDescriptionError) as err:
         read_ssp(bad, tmp_path / "x")
     msg = str(err.value)
     for culprit in ("unknown component 'ghost'",
@@ -274,7 +287,7 @@ def test_read_ssp_checks_against_the_fmus_and_ecos_rules(good_ssp, tmp_path):
         t = t.replace('stopTime="1.0"', "")
         return t
 
-    with pytest.raises(SSPError) as err:
+    with pytest.raises(SystemDescriptionError) as err:
         read_ssp(rezip(good_ssp, tmp_path / "bad.ssp", edit_ssd=edit), tmp_path / "x")
     msg = str(err.value)
     for culprit in ("version='2.0'", "prefix 'c'", "parameter set 'other'", "bad Integer value 'two'",
@@ -283,17 +296,17 @@ def test_read_ssp_checks_against_the_fmus_and_ecos_rules(good_ssp, tmp_path):
     # the same edits one at a time: "sped" is reported once the set name is right
     t2 = rezip(good_ssp, tmp_path / "b2.ssp",
                edit_ssd=lambda t: t.replace('<ssv:Parameter name="speed">', '<ssv:Parameter name="sped">'))
-    with pytest.raises(SSPError, match="parameter 'sped' is not a variable"):
+    with pytest.raises(SystemDescriptionError, match="parameter 'sped' is not a variable"):
         read_ssp(t2, tmp_path / "y")
 
 
 # ====================================================================================== Ecos
 def _ecos_or_skip():
     try:
-        from bogie.ecos_runner import ensure_ecos_runnable
+        from bogie.verification.ecos_runner import ensure_ecos_runnable
 
         return ensure_ecos_runnable()
-    except Exception as exc:  # EcosUnavailableError or anything else on import
+    except Exception as exc:  # DependencyError or anything else on import
         pytest.skip(f"Ecos cannot run here: {exc}")
 
 
@@ -338,7 +351,7 @@ def _fmpy_run(fmu, instances, h, n, outputs):
 @pytest.mark.fmi
 def test_ecos_runs_two_track_instances_like_fmpy(fmus, tmp_path, monkeypatch):
     bin_dir = _ecos_or_skip()
-    from bogie.ecos_runner import run_ssp_in_ecos
+    from bogie.verification.ecos_runner import run_ssp_in_ecos
 
     for exe in ("ecos", "proxyfmu"):
         if (bin_dir / exe).exists():
@@ -371,7 +384,7 @@ def test_ecos_runs_two_track_instances_like_fmpy(fmus, tmp_path, monkeypatch):
 
 
 def test_ecos_runner_rejects_bad_arguments_before_starting(tmp_path):
-    from bogie.ecos_runner import run_ssp_in_ecos
+    from bogie.verification.ecos_runner import run_ssp_in_ecos
 
     with pytest.raises(ValueError) as err:
         run_ssp_in_ecos(tmp_path / "x.ssp", -0.01, 2.5, ["trackA.distance", "ok::x"])

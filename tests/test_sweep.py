@@ -7,9 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from bogie import sweep
-from bogie.sweep import (StudyError, SweepError, expand_cases, load_study, read_results, run_case, run_study,
-                         study_from_dict, validate_study)
+from bogie.studies import sweep
+from bogie.studies.sweep import (
+    expand_cases,
+    load_study,
+    read_results,
+    run_case,
+    run_study,
+    study_from_dict,
+    validate_study,
+)
+from bogie_core.errors import StudyError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -173,7 +181,7 @@ def test_small_map_local_pool(small_local):
     assert 0.0 in [r["critical_speed_kmh"] for r in rows]  # ke1 = 1e9, ke2 = 1e6: unstable from rest
     assert csv_rows(res.csv_path)[0] == ["case_id", "ke1", "ke2", "critical_speed_kmh", "stable", "error"]
     # the same as one direct call
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
     from vehicle_fmu.assembly import build_vehicle
 
     model = build_vehicle(sweep._vehicle_params("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
@@ -216,7 +224,7 @@ def test_output_folder_of_another_study_is_refused(small_local, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(local.out_dir, out)
     changed = study_from_dict({**SMALL, "options": {**SMALL["options"], "tolerance_kmh": 1.0}})
-    with pytest.raises(SweepError, match="different study"):
+    with pytest.raises(StudyError, match="different study"):
         run_study(changed, out, executor="serial", progress=False, plots=False)
     res = run_study(changed, out, executor="serial", progress=False, plots=False, restart=True)
     assert res.n_computed == 9
@@ -315,7 +323,7 @@ def test_worker_crash_costs_only_the_crashing_case(tmp_path, monkeypatch):
     # a case that kills its worker process (as an FMU can) breaks the pool: the suspects are re-run one
     # at a time in a fresh pool, the crashing case is recorded, the others are computed
     mod = tmp_path / "crash_helper.py"
-    mod.write_text("import os\nfrom bogie import sweep\n\n"
+    mod.write_text("import os\nfrom bogie.studies import sweep\n\n"
                    "def run_cases(spec, cases, bundle=None):\n"
                    "    if any(c['values']['conicity'] == 0.2 for c in cases):\n"
                    "        os._exit(3)\n"
@@ -343,8 +351,8 @@ def test_upload_code_archive_is_importable_on_its_own(small_local, dask_cluster,
     import sys
 
     archive = sweep._code_archive()
-    script = (f"import sys; sys.path.insert(0, {str(archive)!r}); import bogie.stability, vehicle_fmu.assembly, "
-              "bogie.sweep; print(bogie.sweep.__file__)")
+    script = (f"import sys; sys.path.insert(0, {str(archive)!r}); import bogie.analysis.stability, vehicle_fmu.assembly, "
+              "bogie.studies.sweep; print(bogie.studies.sweep.__file__)")
     res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().startswith(str(archive)), res.stdout

@@ -17,13 +17,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bogie_core.errors import ParameterError  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # fmu_contracts is not in the (older) editable install
+if str(ROOT) not in sys.path:  # bogie_core.contracts is not in the (older) editable install
     sys.path.insert(0, str(ROOT))
 
-from fmu_contracts import BODIES_WITH_FRAMES, TRACK  # noqa: E402
-from track_fmu import IrregularityField, get_route, linearised_frame_offsets, route_from_dict  # noqa: E402
-from track_fmu.track_model import (CHUNK_LENGTH, IRREGULARITY_STEP, TrackModel, TrackSetupError, body_offsets)  # noqa: E402
+from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK  # noqa: E402
+from track_fmu import (  # noqa: E402
+    IrregularityField,
+    get_route,
+    linearised_frame_offsets,
+    route_from_dict,
+)
+from track_fmu.track_model import (  # noqa: E402
+    CHUNK_LENGTH,
+    IRREGULARITY_STEP,
+    TrackModel,
+    body_offsets,
+)
 from track_fmu.track_slave import BogieTrack  # noqa: E402
 
 OUTPUTS = [v.name for v in TRACK if v.causality == "output"]
@@ -188,22 +200,22 @@ def test_eager_and_lazy_tabulation_give_identical_outputs():
 
 
 def test_track_model_reports_every_bad_parameter():
-    with pytest.raises(TrackSetupError) as err:
+    with pytest.raises(ParameterError) as err:
         TrackModel({"route": "no-such-route", "irregularities": "fra9", "speed": 0.0, "a": -1.0})
     msg = str(err.value)
     for culprit in ("parameter route", "no-such-route", "parameter irregularities", "fra9",
                     "parameter speed", "parameter a"):
         assert culprit in msg
     assert len(err.value.problems) == 4
-    with pytest.raises(TrackSetupError, match=r"parameter route: invalid JSON"):
+    with pytest.raises(ParameterError, match=r"parameter route: invalid JSON"):
         TrackModel({"route": '{"sections": [ {"type": "curve"'})
-    with pytest.raises(TrackSetupError, match=r"parameter route: section 0 \(curve\): missing keys"):
+    with pytest.raises(ParameterError, match=r"parameter route: section 0 \(curve\): missing keys"):
         TrackModel({"route": '{"sections": [{"type": "curve", "length": 10}]}'})
-    with pytest.raises(TrackSetupError, match="parameter max_wavelength"):
+    with pytest.raises(ParameterError, match="parameter max_wavelength"):
         TrackModel({"min_wavelength": 10.0, "max_wavelength": 5.0})
-    with pytest.raises(TrackSetupError, match="unknown parameter 'sped'"):
+    with pytest.raises(ParameterError, match="unknown parameter 'sped'"):
         TrackModel({"sped": 3.0})
-    with pytest.raises(TrackSetupError, match="parameter seed"):
+    with pytest.raises(ParameterError, match="parameter seed"):
         TrackModel({"seed": -3})
     # "none" needs no seed and gives zero irregularities
     assert TrackModel({"irregularities": "none", "seed": -3}).outputs(1.0)["alignment_w4"] == 0.0

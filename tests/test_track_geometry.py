@@ -5,24 +5,34 @@ states its tolerance and source.
 """
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import integrate
-
-import sys
-from pathlib import Path
 
 try:
     import track_fmu  # noqa: F401
 except ImportError:  # pytest run from outside the project root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from track_fmu import (ClothoidTransition, CubicParabolaTransition, Curve,
-                       Route, RouteError, Straight, cubic_parabola_end_radius,
-                       cubic_parabola_y_L, get_route, local_frame_offsets,
-                       local_frame_rates, route_from_dict, route_to_dict,
-                       ROUTES)
+from track_fmu import (
+    ROUTES,
+    ClothoidTransition,
+    CubicParabolaTransition,
+    Curve,
+    Route,
+    RouteError,
+    Straight,
+    cubic_parabola_end_radius,
+    cubic_parabola_y_L,
+    get_route,
+    local_frame_offsets,
+    local_frame_rates,
+    route_from_dict,
+    route_to_dict,
+)
 
 L_TH, YL_TH = 100.0, 5.7  # Li, thesis, §2.2 / Fig. 2.3
 

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from bogie.curving import steady_curving
-from bogie.transition import kinematic_transition, thesis_transition_route
+from bogie.analysis.curving import steady_curving
+from bogie.analysis.transition import kinematic_transition, thesis_transition_route
+from bogie_core.errors import ModelError
 from vehicle_fmu.assembly import build_vehicle
-from vehicle_fmu.errors import ModelError
 from vehicle_fmu.parameters import vehicle_parameters
 
 

@@ -1,5 +1,5 @@
 """The README's validation table: every row we claim agrees does agree (thesis values, stated tolerances)."""
-from bogie.validation import markdown_table, validation_rows
+from bogie.verification.validation import markdown_table, validation_rows
 
 # Rows that do not reproduce the thesis, each explained in the README's validation section.
 KNOWN_DISAGREEMENTS = {
@@ -17,10 +17,10 @@ def test_validation_table():
 
 
 def test_readme_interface_tables_are_current():
-    # the README's interface tables are generated from fmu_contracts; regenerate with `python -m fmu_contracts`
+    # the README's interface tables are generated from bogie_core.contracts; regenerate with `python -m bogie_core`
     from pathlib import Path
 
-    from fmu_contracts import interface_table_markdown
+    from bogie_core.contracts import interface_table_markdown
 
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     assert interface_table_markdown().strip() in readme

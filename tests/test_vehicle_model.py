@@ -8,12 +8,21 @@ import math
 import numpy as np
 import pytest
 
+from bogie_core.errors import ModelError, ParameterError, UnknownNameError
 from vehicle_fmu.assembly import (
-    LinearRailSystem, build_vehicle, creep_damping_per_speed, creep_stiffness, nullity,
+    LinearRailSystem,
+    build_vehicle,
+    creep_damping_per_speed,
+    creep_stiffness,
+    nullity,
 )
-from vehicle_fmu.errors import ModelError, ParameterError, UnknownNameError
 from vehicle_fmu.parameters import (
-    PRESETS, apply_alpha, effective_stiffnesses, parse_override, vehicle_parameters, with_values,
+    PRESETS,
+    apply_alpha,
+    effective_stiffnesses,
+    parse_override,
+    vehicle_parameters,
+    with_values,
 )
 from vehicle_fmu.topology import DOF_INDEX
 
@@ -174,7 +183,7 @@ def _wheelset_on_springs(ky, kpsi, params):
 def test_closed_form_critical_speed_of_wheelset_on_springs(lam):
     # shared/thesis/README.md: V_c^2 = 4 a0 r0 (I f22 + m f11 a0^2)(f11 a0^2 k_y + f22 k_psi) /
     # [4 lambda (I f22 + m f11 a0^2)^2 - a0 r0 (I k_y - m k_psi)^2]. Bisection to 0.001 km/h -> tolerance 0.002 km/h.
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
 
     p = vehicle_parameters("conventional")
     ky, kpsi = 5e6, 10e6
@@ -208,7 +217,7 @@ def test_perfect_steering_on_uniform_curves(preset, radius, lam):
     # Li, thesis, Sec. 2.5 and 3.2: with F_E = 0 and zero cant deficiency every wheelset is radial (zero attack
     # angle) on its pure rolling line y = -a0 r0 / (lambda R) (Eq. 2-16). Exact in the linear model: the attack
     # angles are rounding (< 1e-12 rad), y to 1e-9 relative.
-    from bogie.curving import steady_curving
+    from bogie.analysis.curving import steady_curving
 
     m = model(preset)
     res = steady_curving(m, radius, lam, 0.0)
@@ -222,7 +231,7 @@ def test_perfect_steering_on_uniform_curves(preset, radius, lam):
 def test_no_perfect_steering_for_conventional_forms(preset, joint_b):
     # Li, thesis, Sec. 2.5: any bending stiffness (conventional vehicle, locked lever) gives attack angles.
     # Geometric errors (Sec. 3.3) do too: the last case adds a 10 % error to l1.
-    from bogie.curving import perfect_steering_report, steady_curving
+    from bogie.analysis.curving import perfect_steering_report, steady_curving
 
     extra = {"e_l1": 0.1} if joint_b == "free" else {}
     m = model(preset, joint_b, **extra)
@@ -235,7 +244,7 @@ def test_no_perfect_steering_for_conventional_forms(preset, joint_b):
 def test_lateral_force_balance_under_cant_deficiency():
     # Newton: in the steady state the lateral creep forces 2 f22 psi_i of the wheelsets carry the whole vehicle's
     # cant-deficiency force W phi_d (Li, thesis, Eq. 2-13a, 2-14); exact -> 1e-9 relative.
-    from bogie.curving import steady_curving
+    from bogie.analysis.curving import steady_curving
 
     for preset in ("model-1-set-2", "model-2-set-2", "conventional"):
         for phi_d in (-0.11, 0.053):
@@ -249,7 +258,7 @@ def test_lateral_force_balance_under_cant_deficiency():
 def test_unconstrained_wheelset_cant_deficiency_section_3_4():
     # Li, thesis, Sec. 3.4: psi = -6.875e-5 at phi_d = -0.11 and 3.313e-5 at 0.053, with g = 10 m/s^2
     # (shared/thesis/README.md); printed to 4 significant figures.
-    from bogie.curving import unconstrained_attack_angle
+    from bogie.analysis.curving import unconstrained_attack_angle
 
     p = vehicle_parameters("model-1-set-2", {"g": 10.0})
     assert unconstrained_attack_angle(p, -0.11) == pytest.approx(-6.875e-5, rel=1e-9)
@@ -260,7 +269,7 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
     # Li, thesis, Sec. 3.4: under cant deficiency the perfect-steering wheelsets' attack angles stay of the order
     # of the vehicle weight share W_total phi_d / (8 f22) while the conventional vehicle's are dominated by the
     # bending stiffness (~5 mrad on R = 200 m). Check: perfect steering within 3x the weight share.
-    from bogie.curving import steady_curving
+    from bogie.analysis.curving import steady_curving
 
     for preset in ("model-1-set-2", "model-2-set-2"):
         m = model(preset, g=10.0)
@@ -280,7 +289,7 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
     ("model-2-set-2", {"e_l1": -0.1}, (4.2398, -4.2398, 4.2398, -4.2398)),
 ])
 def test_table_3_8_elastic_forces(preset, errors, expected_kNm):
-    from bogie.curving import steady_curving
+    from bogie.analysis.curving import steady_curving
 
     res = steady_curving(model(preset, **errors), 200.0, 0.3)
     got = res.F_E[[I["psi_w1"], I["psi_w2"], I["psi_w3"], I["psi_w4"]]] / 1e3
@@ -291,7 +300,7 @@ def test_table_3_8_elastic_forces(preset, errors, expected_kNm):
 def test_necessary_conicity_appendix_a():
     # Li, thesis, Appendix A Sec. 2.3: lambda >= 0.324 avoids flange contact for 5 mm clearance on R = 200 m
     # (Eq. 13: a0 r0 / (R y)); Brent to 1e-6 -> tolerance 1e-5.
-    from bogie.curving import necessary_conicity
+    from bogie.analysis.curving import necessary_conicity
 
     assert necessary_conicity(model("appendix-a"), 200.0) == pytest.approx(0.324, abs=1e-5)
     conv = necessary_conicity(model("conventional"), 2000.0)
@@ -308,7 +317,7 @@ def test_necessary_conicity_appendix_a():
     ("model-2-set-1", 0.0053, None, 1e-4), ("model-2-set-2", 0.0288, None, 1e-4),
 ])
 def test_minimum_conicities(preset, xi, zeta, tol):
-    from bogie.stability import minimum_conicities
+    from bogie.analysis.stability import minimum_conicities
 
     got = minimum_conicities(vehicle_parameters(preset))
     assert got["xi"] == pytest.approx(xi, abs=tol)
@@ -320,7 +329,7 @@ def test_instability_classes_model_1_set_2():
     # Li, thesis, Sec. 4.3 and Fig. 4.4: Model I Set 2 is unstable from rest at very low conicity (low-speed
     # instability, lambda < ~0.035), unstable in one bogie only at low conicity (dynamic instability in low
     # conicity) and in both bogies at high conicity (conventional instability).
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
 
     m = model("model-1-set-2")
     low = critical_speed(m, 0.01)
@@ -335,7 +344,7 @@ def test_instability_classes_model_1_set_2():
 
 def test_conventional_vehicle_both_bogies_and_stable_to_high_speed():
     # Li, thesis, Sec. 4.2: the symmetric conventional vehicle's bogies go unstable together.
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
 
     r = critical_speed(model("conventional"), 0.2)
     assert r.instability == "conventional" and r.mode.bogie == "both" and r.mode.nature == "oscillatory"
@@ -343,7 +352,7 @@ def test_conventional_vehicle_both_bogies_and_stable_to_high_speed():
 
 def test_critical_speed_bracketing_matches_fine_scan():
     # The bracketing + bisection result must lie within one step of the naive 1 km/h scan (its resolution).
-    from bogie.stability import critical_speed, critical_speed_fixed_scan
+    from bogie.analysis.stability import critical_speed, critical_speed_fixed_scan
 
     m = model("model-2-set-2")
     fast = critical_speed(m, 0.2, classify=False).critical_speed_kmh
@@ -352,7 +361,7 @@ def test_critical_speed_bracketing_matches_fine_scan():
 
 
 def test_stability_bad_input():
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
 
     with pytest.raises(ParameterError, match="conicity must be > 0"):
         critical_speed(model("model-1-set-2"), 0.0)

@@ -6,22 +6,54 @@ PSDs one-sided in m^2/(cycles/m) versus n [cycles/m].  See the module
 docstrings of :mod:`track_fmu.geometry` and :mod:`track_fmu.irregularities`.
 """
 
-from .geometry import (CURVATURE_MATCH_RTOL, ClothoidTransition,
-                       CubicParabolaTransition, Curve, Route, RouteError,
-                       Section, Straight, cubic_parabola_end_radius,
-                       cubic_parabola_y_L, linearised_frame_offsets, local_frame_offsets,
-                       local_frame_rates, route_problems)
-from .irregularities import (DEFAULT_BAND, FRA_A_ALIGNMENT, FRA_A_VERTICAL,
-                             FRA_K, FRA_OMEGA_C, FRA_OMEGA_S, SOURCES,
-                             THESIS_TABLE_2_3, IrregularityField,
-                             IrregularitySourceError, SpectralSeries,
-                             alignment_psd, crosslevel_psd, fra_alignment_psd,
-                             fra_crosslevel_psd, psd_variance,
-                             synthesise_irregularity, temporal_psd,
-                             thesis_alignment_psd, thesis_alignment_psd_si,
-                             thesis_crosslevel_psd, thesis_crosslevel_psd_si)
-from .routes import (ROUTES, default_route, get_route, reverse_curves_route,
-                     route_from_dict, route_to_dict, thesis_transition_route)
+from .geometry import (
+                       CURVATURE_MATCH_RTOL,
+                       ClothoidTransition,
+                       CubicParabolaTransition,
+                       Curve,
+                       Route,
+                       RouteError,
+                       Section,
+                       Straight,
+                       cubic_parabola_end_radius,
+                       cubic_parabola_y_L,
+                       linearised_frame_offsets,
+                       local_frame_offsets,
+                       local_frame_rates,
+                       route_problems,
+)
+from .irregularities import (
+                       DEFAULT_BAND,
+                       FRA_A_ALIGNMENT,
+                       FRA_A_VERTICAL,
+                       FRA_K,
+                       FRA_OMEGA_C,
+                       FRA_OMEGA_S,
+                       SOURCES,
+                       THESIS_TABLE_2_3,
+                       IrregularityField,
+                       SpectralSeries,
+                       alignment_psd,
+                       crosslevel_psd,
+                       fra_alignment_psd,
+                       fra_crosslevel_psd,
+                       psd_variance,
+                       synthesise_irregularity,
+                       temporal_psd,
+                       thesis_alignment_psd,
+                       thesis_alignment_psd_si,
+                       thesis_crosslevel_psd,
+                       thesis_crosslevel_psd_si,
+)
+from .routes import (
+                       ROUTES,
+                       default_route,
+                       get_route,
+                       reverse_curves_route,
+                       route_from_dict,
+                       route_to_dict,
+                       thesis_transition_route,
+)
 
 __all__ = [
     # geometry
@@ -30,7 +62,7 @@ __all__ = [
     "local_frame_rates", "cubic_parabola_end_radius", "cubic_parabola_y_L",
     "route_problems", "CURVATURE_MATCH_RTOL",
     # irregularities
-    "IrregularitySourceError", "thesis_alignment_psd", "thesis_crosslevel_psd",
+    "thesis_alignment_psd", "thesis_crosslevel_psd",
     "thesis_alignment_psd_si", "thesis_crosslevel_psd_si", "fra_alignment_psd",
     "fra_crosslevel_psd", "alignment_psd", "crosslevel_psd", "temporal_psd",
     "psd_variance", "synthesise_irregularity", "SpectralSeries",

@@ -38,6 +38,8 @@ from typing import Optional, Tuple
 import numpy as np
 from scipy import optimize, special
 
+from bogie_core.errors import RouteError
+
 __all__ = [
     "RouteError",
     "Section",
@@ -62,30 +64,6 @@ CURVATURE_MATCH_RTOL = 1e-2
 #: Largest cant angle [rad] accepted (about 17 degrees); larger values are
 #: almost certainly a cant given in mm or m of superelevation by mistake.
 MAX_CANT = 0.3
-
-
-class RouteError(ValueError):
-    """Invalid route or section definition.
-
-    Carries every problem found, not just the first one.
-
-    Parameters
-    ----------
-    problems : str or sequence of str
-        One message per problem, each naming the culprit, e.g.
-        ``"section 3 (curve): radius must be > 0, got -5"``.
-
-    Attributes
-    ----------
-    problems : tuple of str
-        The individual messages.
-    """
-
-    def __init__(self, problems):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = tuple(str(p) for p in problems)
-        super().__init__("; ".join(self.problems))
 
 
 # --------------------------------------------------------------------------

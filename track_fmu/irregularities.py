@@ -49,8 +49,10 @@ from typing import Callable, Optional, Tuple
 
 import numpy as np
 
+from bogie_core.errors import ParameterError
+
 __all__ = [
-    "IrregularitySourceError",
+    "ParameterError",
     "FT_PER_M",
     "M_PER_IN",
     "DEFAULT_BAND",
@@ -75,10 +77,6 @@ __all__ = [
     "IrregularityField",
     "SOURCES",
 ]
-
-
-class IrregularitySourceError(ValueError):
-    """Unknown irregularity source or quantity (the message names it)."""
 
 
 #: feet per metre [ft/m]; 1 cycle/ft = 3.28084 cycles/m.
@@ -217,7 +215,7 @@ def thesis_crosslevel_psd_si(n):
 
 def _check_class(track_class):
     if track_class not in FRA_A_ALIGNMENT or isinstance(track_class, bool):
-        raise IrregularitySourceError(
+        raise ParameterError(
             f"FRA track class must be one of 1..6, got {track_class!r}")
 
 
@@ -284,7 +282,7 @@ def fra_crosslevel_psd(omega, track_class):
 
 def _parse_source(source):
     if not isinstance(source, str) or source not in SOURCES:
-        raise IrregularitySourceError(
+        raise ParameterError(
             f"unknown irregularity source {source!r}; expected one of {', '.join(SOURCES)}")
     return None if source == "thesis" else int(source[3:])
 
@@ -306,7 +304,7 @@ def alignment_psd(n, source):
 
     Raises
     ------
-    IrregularitySourceError
+    ParameterError
         For an unknown source.
     """
     cls = _parse_source(source)
@@ -338,12 +336,12 @@ def crosslevel_psd(n, source, quantity="half_difference"):
 
     Raises
     ------
-    IrregularitySourceError
+    ParameterError
         For an unknown source or quantity.
     """
     cls = _parse_source(source)
     if quantity not in _QUANTITIES:
-        raise IrregularitySourceError(
+        raise ParameterError(
             f"unknown cross-level quantity {quantity!r}; expected one of "
             f"{', '.join(_QUANTITIES)}")
     n = np.asarray(n, dtype=float)

@@ -18,9 +18,16 @@ from __future__ import annotations
 
 from typing import Callable, Dict
 
-from .geometry import (ClothoidTransition, CubicParabolaTransition, Curve,
-                       Route, RouteError, Straight, cubic_parabola_end_radius,
-                       route_problems)
+from .geometry import (
+    ClothoidTransition,
+    CubicParabolaTransition,
+    Curve,
+    Route,
+    RouteError,
+    Straight,
+    cubic_parabola_end_radius,
+    route_problems,
+)
 
 __all__ = ["ROUTES", "get_route", "route_from_dict", "route_to_dict",
            "default_route", "thesis_transition_route", "reverse_curves_route",

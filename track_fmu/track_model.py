@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 import math
 
-
-from fmu_contracts import BODIES_WITH_FRAMES, TRACK
+from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK
+from bogie_core.errors import ParameterError
 
 WHEELSETS = ("w1", "w2", "w3", "w4")
 #: Irregularity source name meaning "perfect track" (outputs zero).
@@ -28,14 +28,6 @@ _PARAMETERS = tuple(v.name for v in TRACK if v.causality == "parameter")
 _OUTPUTS = tuple(v.name for v in TRACK if v.causality == "output")
 
 
-class TrackSetupError(ValueError):
-    """Invalid track parameters; ``problems`` lists every one, each naming its parameter."""
-
-    def __init__(self, problems):
-        self.problems = tuple(problems)
-        super().__init__("; ".join(self.problems))
-
-
 def body_offsets(l0: float, a: float) -> dict:
     """Longitudinal offset of each framed body from the carbody centre [m] (Li, thesis, Fig. 2.6)."""
     return {"w1": l0 + a, "w2": l0 - a, "w3": -l0 + a, "w4": -l0 - a, "TL": l0, "TR": -l0}
@@ -46,28 +38,28 @@ def parse_route(spec):
 
     Raises
     ------
-    TrackSetupError
+    ParameterError
         Naming the ``route`` parameter and every problem found.
     """
     from track_fmu.geometry import RouteError
     from track_fmu.routes import ROUTES, get_route, route_from_dict
 
     if not isinstance(spec, str):
-        raise TrackSetupError([f"parameter route: must be a string, got {spec!r}"])
+        raise ParameterError([f"parameter route: must be a string, got {spec!r}"])
     text = spec.strip()
     if text.startswith("{") or text.startswith("["):
         try:
             d = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise TrackSetupError([f"parameter route: invalid JSON ({exc.msg} at line {exc.lineno} "
+            raise ParameterError([f"parameter route: invalid JSON ({exc.msg} at line {exc.lineno} "
                                    f"column {exc.colno}): {_short(text)}"]) from None
         try:
             return route_from_dict(d)
         except RouteError as exc:
-            raise TrackSetupError([f"parameter route: {p}" for p in exc.problems]) from None
+            raise ParameterError([f"parameter route: {p}" for p in exc.problems]) from None
     if text in ROUTES:
         return get_route(text)
-    raise TrackSetupError([f"parameter route: unknown route {spec!r}; known routes: "
+    raise ParameterError([f"parameter route: unknown route {spec!r}; known routes: "
                            f"{', '.join(sorted(ROUTES))}, or a JSON route {{\"sections\": [...]}}"])
 
 
@@ -130,7 +122,7 @@ class TrackModel:
 
     Raises
     ------
-    TrackSetupError
+    ParameterError
         Listing every invalid parameter.
     """
 
@@ -160,12 +152,12 @@ class TrackModel:
             stop_time = None  # a bogus stop time only disables the eager tabulation
         try:
             self.route = parse_route(p["route"])
-        except TrackSetupError as exc:
+        except ParameterError as exc:
             problems.extend(exc.problems)
             self.route = None
         self.irregularities = self._build_irregularities(p, problems)
         if problems:
-            raise TrackSetupError(problems)
+            raise ParameterError(problems)
 
         self.speed = float(p["speed"])
         self.start_distance = float(p["start_distance"])

@@ -3,7 +3,7 @@
 The track is a pure function of time: the carbody centre runs at a constant
 speed, ``s(t) = start_distance + speed * t`` (computed from t at every
 communication point, never accumulated), and every output of the
-:data:`fmu_contracts.TRACK` contract is evaluated at the bodies' own track
+:data:`bogie_core.contracts.TRACK` contract is evaluated at the bodies' own track
 positions relative to the carbody:
 
 ====================  ==========================================
@@ -49,11 +49,19 @@ import math
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_contracts import TRACK
-from fmu_contracts.slave_support import ContractValues, guard_library_exit, log_error, log_info, keep_script_namespace_alive, register_contract
+from bogie_core.contracts import TRACK
+from bogie_core.slave_kit import (
+    ContractValues,
+    guard_library_exit,
+    keep_script_namespace_alive,
+    log_error,
+    log_info,
+    register_contract,
+)
 
 keep_script_namespace_alive(globals())  # pythonfmu 0.7.0 re-executes this script on every instantiation
-from track_fmu.track_model import _OUTPUTS, _PARAMETERS, TrackModel, TrackSetupError  # noqa: F401
+from bogie_core.errors import ParameterError
+from track_fmu.track_model import _OUTPUTS, _PARAMETERS, TrackModel  # noqa: F401
 
 
 class BogieTrack(Fmi2Slave):
@@ -139,7 +147,7 @@ class BogieTrack(Fmi2Slave):
             return
         try:
             model = TrackModel(params, start_time, stop_time)
-        except TrackSetupError as exc:
+        except ParameterError as exc:
             self._fail("bad parameters: " + "; ".join(exc.problems))
             return
         self._model, self._error = model, None

@@ -17,10 +17,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError, ParameterError
+from bogie_core.errors import ModelError, ParameterError
+
 from .parameters import validate_parameters
 from .topology import (
-    DOF_INDEX, DOF_NAMES, N_DOF, WHEELSETS, LateralSpring, LeverRod, RotationalSpring, Topology,
+    DOF_INDEX,
+    DOF_NAMES,
+    N_DOF,
+    WHEELSETS,
+    LateralSpring,
+    LeverRod,
+    RotationalSpring,
+    Topology,
     vehicle_topology,
 )
 

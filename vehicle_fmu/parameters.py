@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from .errors import ParameterError, UnknownNameError
+from bogie_core.errors import ParameterError, UnknownNameError
 
 VEHICLE_TYPES = ("conventional", "appendix-a", "model-1", "model-2")
 

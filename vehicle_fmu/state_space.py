@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from .errors import ParameterError
+from bogie_core.errors import ParameterError
 
 
 def state_matrix(model, speed: float, conicity: float) -> np.ndarray:

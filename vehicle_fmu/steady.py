@@ -5,7 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError, ParameterError
+from bogie_core.errors import ModelError, ParameterError
+
 from .forcing import cant_deficiency_force, curvature_creep_force, uniform_curve_frames
 from .topology import N_DOF
 

@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from bogie_core.errors import InstabilityError, ParameterError
+
 from .assembly import build_vehicle, irregularity_input_matrix
-from .errors import InstabilityError, ParameterError
 from .forcing import cant_deficiency_force, curvature_creep_force
 from .topology import DOF_NAMES, N_DOF
 

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ModelError
+from bogie_core.errors import ModelError
+
 from .parameters import lever_lengths
 
 DOF_NAMES = (

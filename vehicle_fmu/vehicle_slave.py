@@ -6,8 +6,14 @@ import operator
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_contracts import LEVER_SLOTS, VEHICLE
-from fmu_contracts.slave_support import ContractValues, guard_library_exit, log_error, keep_script_namespace_alive, register_contract
+from bogie_core.contracts import LEVER_SLOTS, VEHICLE
+from bogie_core.slave_kit import (
+    ContractValues,
+    guard_library_exit,
+    keep_script_namespace_alive,
+    log_error,
+    register_contract,
+)
 
 keep_script_namespace_alive(globals())  # pythonfmu 0.7.0 re-executes this script on every instantiation
 

@@ -1,8 +1,13 @@
 """No-op FMU with the VEHICLE interface: same variables, do_step does nothing (benchmark baseline)."""
 from pythonfmu import Fmi2Slave
 
-from fmu_contracts import VEHICLE
-from fmu_contracts.slave_support import ContractValues, guard_library_exit, keep_script_namespace_alive, register_contract
+from bogie_core.contracts import VEHICLE
+from bogie_core.slave_kit import (
+    ContractValues,
+    guard_library_exit,
+    keep_script_namespace_alive,
+    register_contract,
+)
 
 keep_script_namespace_alive(globals())
 

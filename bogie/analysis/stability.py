@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from vehicle_fmu.errors import ParameterError
+from bogie_core.errors import ParameterError
 from vehicle_fmu.state_space import state_matrices
 from vehicle_fmu.topology import DOF_NAMES, N_DOF
 

@@ -1,10 +1,10 @@
-"""The ``bogie sweep`` command: parameter studies from a study file (see :mod:`bogie.sweep`)."""
+"""The ``bogie sweep`` command: parameter studies from a study file (see :mod:`bogie.studies.sweep`)."""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from bogie.sweep import StudyError
+from bogie_core.errors import StudyError
 
 EXIT_BAD_STUDY = 2
 
@@ -101,7 +101,7 @@ def add_commands(sub):
 
 
 def _list():
-    from bogie.sweep import builtin_studies, load_study
+    from bogie.studies.sweep import builtin_studies, load_study
 
     for name, path in builtin_studies().items():
         s = load_study(path)
@@ -109,13 +109,13 @@ def _list():
 
 
 def cmd_sweep(args):
-    from bogie.sweep import SweepError, resolve_study, run_study
+    from bogie.studies.sweep import resolve_study, run_study
 
     if args.list:
         _list()
         return
     if not args.study:
-        raise SweepError("give a STUDY file or built-in name (bogie sweep --list shows the built-in ones)")
+        raise StudyError("give a STUDY file or built-in name (bogie sweep --list shows the built-in ones)")
     try:
         study = resolve_study(args.study)
     except StudyError as exc:
@@ -136,7 +136,7 @@ def cmd_sweep(args):
             print(f"  axis {a.name}: {len(a.values)} values ({a.spacing}): {', '.join(map(str, vals))}")
         return
     if args.dask and args.serial:
-        raise SweepError("--dask and --serial exclude each other")
+        raise StudyError("--dask and --serial exclude each other")
     executor = "dask" if args.dask else ("serial" if args.serial else "local")
     out = args.out or f"sweeps/{study.name}"
     res = run_study(study, out, executor=executor, dask_address=args.dask, workers=args.workers,

@@ -6,7 +6,7 @@ Ecos facts this relies on (all observed with Ecos 0.7.2 / ecospy):
   start time only ``init(start_time=...)``; the SSD's DefaultExperiment and the
   OSP step-size annotation are parsed but ignored (G-E3);
 - parameter sets are applied only when ``init(parameter_set=<name>)`` names
-  them, and an unknown name is silently ignored (G-E2): :func:`bogie.ssp.write_ssp`
+  them, and an unknown name is silently ignored (G-E2): :func:`bogie.cosim.ssp.write_ssp`
   writes one set, ``"initialValues"``;
 - ``step_until``/``step_for`` end one step short (G-E4), so the run is
   ``n_steps`` calls of ``sim.step()`` (time advances by float accumulation
@@ -35,16 +35,14 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["EcosUnavailableError", "ensure_ecos_runnable", "run_ssp_in_ecos", "LIBTBB", "APT_PACKAGE"]
+from bogie_core.errors import DependencyError
+
+__all__ = ["DependencyError", "ensure_ecos_runnable", "run_ssp_in_ecos", "LIBTBB", "APT_PACKAGE"]
 
 LIBTBB = "libtbb.so.12"
 APT_PACKAGE = "libtbb12"
 _EXECUTABLES = ("ecos", "proxyfmu")
 _TMPDIR_LOCK = threading.Lock()
-
-
-class EcosUnavailableError(RuntimeError):
-    """Ecos cannot run here; the message says what to install or fix."""
 
 
 def ensure_ecos_runnable() -> Path:
@@ -56,17 +54,17 @@ def ensure_ecos_runnable() -> Path:
 
     Raises
     ------
-    EcosUnavailableError
+    DependencyError
         ecospy not installed (``pip install ecospy``), ``libtbb.so.12`` missing
         (``apt-get install -y libtbb12``), the binaries cannot be made
         executable, or the import fails for another reason (message included).
     """
     spec = importlib.util.find_spec("ecospy")
     if spec is None or not spec.origin:
-        raise EcosUnavailableError("ecospy is not installed in this Python: pip install ecospy")
+        raise DependencyError("ecospy is not installed in this Python: pip install ecospy")
     bin_dir = Path(spec.origin).resolve().parent / "binaries"
     if not bin_dir.is_dir():
-        raise EcosUnavailableError(f"ecospy has no binaries folder at {bin_dir}; reinstall ecospy")
+        raise DependencyError(f"ecospy has no binaries folder at {bin_dir}; reinstall ecospy")
     for name in _EXECUTABLES:
         exe = bin_dir / name
         if not exe.is_file():
@@ -76,17 +74,17 @@ def ensure_ecos_runnable() -> Path:
             try:
                 exe.chmod(mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
             except OSError as exc:
-                raise EcosUnavailableError(f"cannot make {exe} executable ({exc}); run: chmod +x {exe}") from None
+                raise DependencyError(f"cannot make {exe} executable ({exc}); run: chmod +x {exe}") from None
     try:
         ctypes.CDLL(LIBTBB)
     except OSError as exc:
-        raise EcosUnavailableError(
+        raise DependencyError(
             f"{LIBTBB} (Intel oneTBB, needed by ecospy's libecosc.so) cannot be loaded: {exc}. "
             f"Install it with: apt-get install -y {APT_PACKAGE}") from None
     try:
         import ecospy  # noqa: F401
     except Exception as exc:
-        raise EcosUnavailableError(f"import ecospy failed: {exc!r}") from None
+        raise DependencyError(f"import ecospy failed: {exc!r}") from None
     return bin_dir
 
 
@@ -110,7 +108,7 @@ def _default_start_time(ssp_path) -> float:
     import zipfile
     from xml.etree import ElementTree as ET
 
-    from bogie.ssp import SSD_FILE, SSD_NS
+    from bogie.cosim.ssp import SSD_FILE, SSD_NS
 
     try:
         with zipfile.ZipFile(ssp_path) as z:
@@ -128,7 +126,7 @@ def run_ssp_in_ecos(ssp_path, step_size: float, n_steps: int, outputs: list, *, 
     Parameters
     ----------
     ssp_path : str or path-like
-        The ``.ssp`` archive (e.g. from :func:`bogie.ssp.write_ssp`).
+        The ``.ssp`` archive (e.g. from :func:`bogie.cosim.ssp.write_ssp`).
     step_size : float
         Communication step [s] (Ecos does not take it from the SSP).
     n_steps : int
@@ -149,7 +147,7 @@ def run_ssp_in_ecos(ssp_path, step_size: float, n_steps: int, outputs: list, *, 
 
     Raises
     ------
-    EcosUnavailableError
+    DependencyError
         See :func:`ensure_ecos_runnable`.
     ValueError
         Bad arguments (before Ecos is started).

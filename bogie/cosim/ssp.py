@@ -9,7 +9,7 @@ input), the step size, start/stop time and the master algorithm.
     resources/<fmu files>            (one file per distinct FMU, shared by its instances)
 
 and :func:`read_ssp` reads such an archive back, validating it and reporting
-*every* problem at once in one :class:`SSPError`.
+*every* problem at once in one :class:`SystemDescriptionError`.
 
 What is written (each choice checked by running the files in Ecos 0.7.2 and libcosim):
 
@@ -41,8 +41,10 @@ from typing import Optional
 from xml.etree import ElementTree as ET
 from xml.sax.saxutils import quoteattr
 
+from bogie_core.errors import SystemDescriptionError
+
 __all__ = [
-    "SSPError", "Component", "Connection", "SystemDescription", "write_ssp", "read_ssp",
+    "SystemDescriptionError", "Component", "Connection", "SystemDescription", "write_ssp", "read_ssp",
     "system_problems", "SSD_FILE", "PARAMETER_SET", "ALGORITHMS",
     "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "PSB_NS", "OSP_ANNOTATION_TYPE", "PSB_ANNOTATION_TYPE",
 ]
@@ -67,24 +69,6 @@ _TYPES = ("Real", "Integer", "Boolean", "String")
 _SETTABLE = ("parameter", "input")
 _KINDS = {"input": "input", "output": "output", "parameter": "parameter",
           "calculatedParameter": "calculatedParameter"}
-
-
-class SSPError(ValueError):
-    """An invalid system description or SSP archive.
-
-    Attributes
-    ----------
-    problems : tuple of str
-        Every problem found, each naming its culprit (component, connection,
-        connector, parameter, file or attribute).
-    """
-
-    def __init__(self, problems, where: str = ""):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = tuple(problems)
-        head = f"{len(self.problems)} problem(s){' in ' + where if where else ''}"
-        super().__init__(head + ":\n  - " + "\n  - ".join(self.problems))
 
 
 # ============================================================================ data model
@@ -133,7 +117,7 @@ class SystemDescription:
     name : str
     components : sequence of Component
     connections : sequence of Connection or of 4-tuples
-        (e.g. :func:`fmu_contracts.default_connections`)
+        (e.g. :func:`bogie_core.contracts.default_connections`)
     step_size : float
         Communication step [s], > 0.
     stop_time : float
@@ -146,7 +130,7 @@ class SystemDescription:
 
     Raises
     ------
-    SSPError
+    SystemDescriptionError
         Listing every problem (see :func:`system_problems`).
     """
 
@@ -167,7 +151,7 @@ class SystemDescription:
             object.__setattr__(self, "order", tuple(self.order))
         problems = system_problems(self)
         if problems:
-            raise SSPError(problems, f"system {self.name!r}")
+            raise SystemDescriptionError(problems, f"system {self.name!r}")
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -353,7 +337,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
 
     Raises
     ------
-    SSPError
+    SystemDescriptionError
         Listing every problem: an FMU file that is missing or unreadable, a
         parameter or connected variable the FMU does not have, a parameter
         value that does not fit the variable's type, a connection whose start
@@ -418,7 +402,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
             problems.append(f"connection {conn}: type {types[0]} of {conn.start_component}.{conn.start_variable} "
                             f"differs from type {types[1]} of {conn.end_component}.{conn.end_variable}")
     if problems:
-        raise SSPError(problems, f"system {system.name!r} (writing {path})")
+        raise SystemDescriptionError(problems, f"system {system.name!r} (writing {path})")
 
     # one archive file per distinct FMU; disambiguate equal base names
     sources, used = {}, set()
@@ -563,7 +547,7 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
 
     Raises
     ------
-    SSPError
+    SystemDescriptionError
         Listing every problem found at once: not a zip archive, missing
         ``SystemStructure.ssd``, malformed XML, wrong root element, version or
         prefixes, a component without name or source, a missing FMU file,
@@ -579,22 +563,22 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
     path = Path(path)
     where = str(path)
     if not path.is_file():
-        raise SSPError([f"SSP archive {where!r} not found"])
+        raise SystemDescriptionError([f"SSP archive {where!r} not found"])
     try:
         zf = zipfile.ZipFile(path)
     except zipfile.BadZipFile as exc:
-        raise SSPError([f"{where}: not a zip archive ({exc})"]) from None
+        raise SystemDescriptionError([f"{where}: not a zip archive ({exc})"]) from None
     with zf:
         members = set(zf.namelist())
         if SSD_FILE not in members:
-            raise SSPError([f"{SSD_FILE} missing from the archive (it holds: {sorted(members) or 'nothing'})"], where)
+            raise SystemDescriptionError([f"{SSD_FILE} missing from the archive (it holds: {sorted(members) or 'nothing'})"], where)
         raw = zf.read(SSD_FILE)
         text = raw.decode("utf-8", errors="replace")
         try:
             root = ET.fromstring(raw)
         except ET.ParseError as exc:
             line, col = exc.position
-            raise SSPError([f"{SSD_FILE}: malformed XML at line {line}, column {col + 1}: {exc}"], where) from None
+            raise SystemDescriptionError([f"{SSD_FILE}: malformed XML at line {line}, column {col + 1}: {exc}"], where) from None
         problems = _prefix_problems(text) if require_ecos_prefixes else []
         parsed = _parse_ssd(root, members, zf, problems)
         # extract the FMUs that are present, then check the SSD against their modelDescriptions
@@ -621,7 +605,7 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
             problems.extend(system_problems(candidate))
             problems = list(dict.fromkeys(problems))  # the same message from two checks: once
             if problems:
-                raise SSPError(problems, where)
+                raise SystemDescriptionError(problems, where)
             system = SystemDescription(parsed["name"], comps, parsed["connections"], parsed["step_size"],
                                        parsed["stop_time"], parsed["start_time"], parsed["algorithm"],
                                        parsed["order"])

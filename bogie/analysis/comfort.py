@@ -44,12 +44,14 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal as _signal
 
+from bogie_core.errors import ParameterError
+
 __all__ = [
-    "ComfortError",
-    "FrequencyGridError",
-    "SpectrumError",
-    "BandError",
-    "SampleRateError",
+    "ParameterError",
+    "ParameterError",
+    "ParameterError",
+    "ParameterError",
+    "ParameterError",
     "WD_F1",
     "WD_F2",
     "WD_F3",
@@ -78,26 +80,6 @@ __all__ = [
 # --------------------------------------------------------------------------
 # Errors
 # --------------------------------------------------------------------------
-class ComfortError(ValueError):
-    """Base class of the input errors raised by this module."""
-
-
-class FrequencyGridError(ComfortError):
-    """The frequency grid ``f`` is malformed (shape, sign, ordering, NaN)."""
-
-
-class SpectrumError(ComfortError):
-    """A PSD or a time signal is malformed (shape, sign, NaN, all zero)."""
-
-
-class BandError(ComfortError):
-    """A frequency-band specification is malformed."""
-
-
-class SampleRateError(ComfortError):
-    """The sample rate ``fs`` cannot realise the requested filter."""
-
-
 # --------------------------------------------------------------------------
 # W_d parameters, ISO 2631-1:1997 Annex A, Table A.1 (row W_d)
 # --------------------------------------------------------------------------
@@ -230,23 +212,23 @@ def _check_grid(f, name="f"):
     """Return ``f`` as a float 1-D strictly increasing, non-negative array."""
     f = np.asarray(f, dtype=float)
     if f.ndim != 1:
-        raise FrequencyGridError(f"{name} must be 1-D, got shape {f.shape}")
+        raise ParameterError(f"{name} must be 1-D, got shape {f.shape}")
     if f.size < 2:
-        raise FrequencyGridError(
+        raise ParameterError(
             f"{name} must have at least 2 values, got {f.size}"
         )
     bad = ~np.isfinite(f)
     if bad.any():
         i = int(np.argmax(bad))
-        raise FrequencyGridError(f"{name} must be finite: {name}[{i}] = {f[i]}")
+        raise ParameterError(f"{name} must be finite: {name}[{i}] = {f[i]}")
     if f[0] < 0.0:
-        raise FrequencyGridError(
+        raise ParameterError(
             f"{name} must be non-negative [Hz]: {name}[0] = {f[0]}"
         )
     step = np.diff(f)
     if (step <= 0.0).any():
         i = int(np.argmax(step <= 0.0))
-        raise FrequencyGridError(
+        raise ParameterError(
             f"{name} must be increasing: {name}[{i + 1}] = {f[i + 1]} <= "
             f"{name}[{i}] = {f[i]}"
         )
@@ -258,18 +240,18 @@ def _check_psd(f, psd, name="psd"):
     f = _check_grid(f)
     psd = np.asarray(psd, dtype=float)
     if psd.ndim != 1:
-        raise SpectrumError(f"{name} must be 1-D, got shape {psd.shape}")
+        raise ParameterError(f"{name} must be 1-D, got shape {psd.shape}")
     if psd.size != f.size:
-        raise SpectrumError(
+        raise ParameterError(
             f"{name} has {psd.size} values but f has {f.size}"
         )
     bad = ~np.isfinite(psd)
     if bad.any():
         i = int(np.argmax(bad))
-        raise SpectrumError(f"{name} must be finite: {name}[{i}] = {psd[i]}")
+        raise ParameterError(f"{name} must be finite: {name}[{i}] = {psd[i]}")
     if (psd < 0.0).any():
         i = int(np.argmax(psd < 0.0))
-        raise SpectrumError(
+        raise ParameterError(
             f"{name} must be non-negative [(m/s^2)^2/Hz]: {name}[{i}] = "
             f"{psd[i]}"
         )
@@ -281,25 +263,25 @@ def _check_bands(bands):
     try:
         b = np.asarray(bands, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise BandError(f"bands must be a sequence of (low, high) pairs: {exc}")
+        raise ParameterError(f"bands must be a sequence of (low, high) pairs: {exc}")
     if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 1:
-        raise BandError(
+        raise ParameterError(
             f"bands must be a sequence of (low, high) pairs [Hz], got shape "
             f"{b.shape}"
         )
     if not np.isfinite(b).all():
-        raise BandError(f"bands must be finite, got {b.tolist()}")
+        raise ParameterError(f"bands must be finite, got {b.tolist()}")
     if (b[:, 0] < 0.0).any():
         i = int(np.argmax(b[:, 0] < 0.0))
-        raise BandError(f"bands[{i}] = {tuple(b[i])} has a negative edge")
+        raise ParameterError(f"bands[{i}] = {tuple(b[i])} has a negative edge")
     if (b[:, 1] <= b[:, 0]).any():
         i = int(np.argmax(b[:, 1] <= b[:, 0]))
-        raise BandError(
+        raise ParameterError(
             f"bands[{i}] = {tuple(b[i])} must have low < high [Hz]"
         )
     for i in range(b.shape[0] - 1):
         if not np.isclose(b[i, 1], b[i + 1, 0], rtol=1e-12, atol=0.0):
-            raise BandError(
+            raise ParameterError(
                 f"bands must be contiguous: bands[{i}] ends at {b[i, 1]} Hz "
                 f"but bands[{i + 1}] starts at {b[i + 1, 0]} Hz"
             )
@@ -310,9 +292,9 @@ def _check_fs(fs):
     try:
         fs = float(fs)
     except (TypeError, ValueError):
-        raise SampleRateError(f"fs must be a number [Hz], got {fs!r}")
+        raise ParameterError(f"fs must be a number [Hz], got {fs!r}")
     if not np.isfinite(fs) or fs <= 0.0:
-        raise SampleRateError(f"fs must be positive and finite [Hz], got {fs}")
+        raise ParameterError(f"fs must be positive and finite [Hz], got {fs}")
     return fs
 
 
@@ -345,7 +327,7 @@ def wd_weighting(f):
 
     Raises
     ------
-    FrequencyGridError
+    ParameterError
         If `f` holds a negative or non-finite value.
 
     Notes
@@ -359,9 +341,9 @@ def wd_weighting(f):
     """
     fa = np.asarray(f, dtype=float)
     if not np.isfinite(fa).all():
-        raise FrequencyGridError(f"f must be finite, got {f!r}")
+        raise ParameterError(f"f must be finite, got {f!r}")
     if (fa < 0.0).any():
-        raise FrequencyGridError(
+        raise ParameterError(
             f"f must be non-negative [Hz], got min(f) = {fa.min()}"
         )
     out = np.abs(_wd_complex(fa))
@@ -420,13 +402,13 @@ def band_rms(f, psd, bands):
     f, psd = _check_psd(f, psd)
     b = np.asarray(bands, dtype=float)
     if b.ndim != 2 or b.shape[1] != 2:
-        raise BandError(
+        raise ParameterError(
             f"bands must be a sequence of (low, high) pairs [Hz], got shape "
             f"{b.shape}"
         )
     if (b[:, 1] < b[:, 0]).any():
         i = int(np.argmax(b[:, 1] < b[:, 0]))
-        raise BandError(f"bands[{i}] = {tuple(b[i])} must have low <= high")
+        raise ParameterError(f"bands[{i}] = {tuple(b[i])} must have low <= high")
     return np.sqrt(_band_mean_squares(f, psd, b[:, 0], b[:, 1]))
 
 
@@ -497,12 +479,12 @@ def weighted_rms_third_octave(f, psd, return_bands=False, *, fmin=0.1,
     fmin = float(fmin)
     fmax = float(fmax)
     if not fmin <= fmax:
-        raise BandError(f"fmin = {fmin} Hz must not exceed fmax = {fmax} Hz")
+        raise ParameterError(f"fmin = {fmin} Hz must not exceed fmax = {fmax} Hz")
     sel = (THIRD_OCTAVE_NOMINAL >= fmin * (1 - 1e-9)) & (
         THIRD_OCTAVE_NOMINAL <= fmax * (1 + 1e-9)
     )
     if not sel.any():
-        raise BandError(
+        raise ParameterError(
             f"no one-third-octave band has its nominal centre in "
             f"[{fmin}, {fmax}] Hz"
         )
@@ -558,9 +540,9 @@ def band_proportions(f, psd, bands=THESIS_RIDE_BANDS):
 
     Raises
     ------
-    BandError
+    ParameterError
         If the bands are not contiguous increasing (low, high) pairs.
-    SpectrumError
+    ParameterError
         If the PSD integrates to zero over the total range.
     """
     f, psd = _check_psd(f, psd)
@@ -568,7 +550,7 @@ def band_proportions(f, psd, bands=THESIS_RIDE_BANDS):
     ms = _band_mean_squares(f, psd, b[:, 0], b[:, 1])
     total = float(_band_mean_squares(f, psd, b[0, 0], b[-1, 1]))
     if total <= 0.0:
-        raise SpectrumError(
+        raise ParameterError(
             f"psd integrates to zero over {b[0, 0]}-{b[-1, 1]} Hz: "
             f"proportions undefined"
         )
@@ -606,11 +588,11 @@ def mean_band_ratios(f, psds, bands=THESIS_RIDE_BANDS):
     """
     p = np.asarray(psds, dtype=float)
     if p.ndim != 2:
-        raise SpectrumError(
+        raise ParameterError(
             f"psds must be 2-D (n_points, n_frequencies), got shape {p.shape}"
         )
     if p.shape[0] < 1:
-        raise SpectrumError("psds must hold at least one point")
+        raise ParameterError("psds must hold at least one point")
     thetas = np.array(
         [band_proportions(f, row, bands) for row in p]
     )
@@ -658,7 +640,7 @@ def continuous_wd_filter_sos(fs, *, include_lowpass=True):
 
     Raises
     ------
-    SampleRateError
+    ParameterError
         If `fs` is not positive, or a corner frequency is not below fs/2.
     """
     fs = _check_fs(fs)
@@ -672,7 +654,7 @@ def continuous_wd_filter_sos(fs, *, include_lowpass=True):
                 if name == "f2"
                 else ""
             )
-            raise SampleRateError(
+            raise ParameterError(
                 f"fs = {fs} Hz is too low: W_d corner {name} = {fc} Hz must be "
                 f"below fs/2 = {0.5 * fs} Hz{hint}"
             )
@@ -725,8 +707,8 @@ def apply_wd(signal, fs, *, axis=-1, include_lowpass=True):
     """
     x = np.asarray(signal, dtype=float)
     if x.ndim == 0 or x.size == 0:
-        raise SpectrumError(f"signal must be a non-empty array, got shape {x.shape}")
+        raise ParameterError(f"signal must be a non-empty array, got shape {x.shape}")
     if not np.isfinite(x).all():
-        raise SpectrumError("signal must be finite (contains NaN or inf)")
+        raise ParameterError("signal must be finite (contains NaN or inf)")
     sos = continuous_wd_filter_sos(fs, include_lowpass=include_lowpass)
     return _signal.sosfilt(sos, x, axis=axis)

@@ -1,6 +1,6 @@
 """The project's numbers next to the thesis's published ones (the README's validation table).
 
-``python -m bogie.validation`` prints the table in Markdown; ``tests/test_validation.py``
+``python -m bogie.verification.validation`` prints the table in Markdown; ``tests/test_validation.py``
 runs it so the table cannot rot.
 """
 from __future__ import annotations
@@ -33,9 +33,9 @@ class Row:
 
 def validation_rows() -> list:
     """Compute every comparison (a few seconds)."""
-    from bogie.curving import steady_curving, unconstrained_attack_angle
-    from bogie.ride import ride_response
-    from bogie.stability import minimum_conicities
+    from bogie.analysis.curving import steady_curving, unconstrained_attack_angle
+    from bogie.analysis.ride import ride_response
+    from bogie.analysis.stability import minimum_conicities
 
     rows = []
     m1, m2 = vehicle_parameters("model-1-set-2"), vehicle_parameters("model-2-set-2")

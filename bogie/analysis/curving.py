@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from vehicle_fmu.errors import ParameterError
+from bogie_core.errors import ParameterError
 from vehicle_fmu.steady import perfect_steering_residual, steady_curving_state
 
 

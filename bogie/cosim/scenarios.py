@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from bogie.build import DEFAULT_DEST
-from fmu_contracts import JOINT_B_LOCKED, default_connections
+from bogie.cosim.build import DEFAULT_DEST
+from bogie_core.contracts import JOINT_B_LOCKED, default_connections
 
 DEFAULT_SPEED = 80.0 / 3.6  # m/s
 CONTROLLER_FMUS = {
@@ -40,7 +40,7 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     stop_time : float, optional
         Default: until the carbody is 30 m short of the route's end.
     """
-    from bogie.ssp import Component, Connection, SystemDescription
+    from bogie.cosim.ssp import Component, Connection, SystemDescription
     from track_fmu.routes import get_route, route_from_dict
 
     fmu_dir = Path(fmu_dir)

@@ -5,7 +5,7 @@ import json
 import sys
 from pathlib import Path
 
-from bogie.build import DEFAULT_DEST, FMU_SOURCES
+from bogie.cosim.build import DEFAULT_DEST, FMU_SOURCES
 
 EXIT_RUN_FAILED = 1
 
@@ -56,14 +56,14 @@ def add_commands(sub):
 
 
 def cmd_build_fmus(args):
-    from bogie.build import build_fmus
+    from bogie.cosim.build import build_fmus
 
     for name, path in build_fmus(args.dest, args.only).items():
         print(f"built {path}")
 
 
 def _ensure_fmus(fmu_dir):
-    from bogie.build import build_fmus
+    from bogie.cosim.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
     missing = [n for n in FMU_SOURCES if not (fmu_dir / f"{n}.fmu").is_file()]
@@ -73,12 +73,12 @@ def _ensure_fmus(fmu_dir):
 
 
 def _system(args):
-    from bogie.scenarios import CONTROLLER_FMUS, default_scenario, with_controller
+    from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, with_controller
 
     if args.scenario.endswith(".ssp"):
         import tempfile
 
-        from bogie.ssp import read_ssp
+        from bogie.cosim.ssp import read_ssp
 
         system = read_ssp(args.scenario, tempfile.mkdtemp(prefix="bogie_ssp_"))
         if args.controller:
@@ -87,7 +87,7 @@ def _system(args):
             system = with_controller(system, path)
         return system
     if args.scenario != "default":
-        from vehicle_fmu.errors import UnknownNameError
+        from bogie_core.errors import UnknownNameError
 
         raise UnknownNameError(f"unknown scenario {args.scenario!r}: use 'default' or an .ssp file")
     _ensure_fmus(args.fmu_dir)
@@ -107,7 +107,7 @@ def _system(args):
 
 
 def cmd_run(args):
-    from bogie.master import CoSimulationError, Master
+    from bogie.cosim.master import CoSimulationError, Master
 
     system = _system(args)
     out = Path(args.out)
@@ -119,7 +119,7 @@ def cmd_run(args):
               f"the summary in {out / 'summary.json'})", file=sys.stderr)
         sys.exit(EXIT_RUN_FAILED)
     if not args.no_plots:
-        from bogie.cosim_plots import plot_run
+        from bogie.cosim.plots import plot_run
 
         plot_run(result.csv_path, out, flange_clearance=0.005)
     summary = result.summary
@@ -138,7 +138,7 @@ def cmd_run(args):
 
 
 def cmd_export_ssp(args):
-    from bogie.ssp import write_ssp
+    from bogie.cosim.ssp import write_ssp
 
     system = _system(args)
     path = write_ssp(system, args.out)

@@ -52,7 +52,7 @@ Indices: weighted rms by Eq. (5-7) (one-third-octave bands, W_i of
 Table 5.1, bands 0.1-100 Hz) and by the continuous ISO 2631-1 W_d filter,
 both in mg (1 mg = 9.80665e-3 m/s^2); unweighted rms over the analysed band;
 stroke rms [mm]; band proportions Eq. (5-16) and their means Eq. (5-17)
-(:mod:`bogie.comfort`).
+(:mod:`bogie.analysis.comfort`).
 
 Time domain (:func:`simulate_ride_time_domain`)
 -----------------------------------------------
@@ -73,11 +73,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bogie_core.errors import InstabilityError, ParameterError
+from track_fmu import irregularities as _irr
 from vehicle_fmu.assembly import irregularity_input_matrix
-from vehicle_fmu.errors import InstabilityError, ParameterError
 from vehicle_fmu.state_space import discretise_foh, force_input_matrix, state_matrix
 from vehicle_fmu.topology import DOF_INDEX, N_DOF, make_bodies
-from track_fmu import irregularities as _irr
 
 from . import comfort
 
@@ -415,7 +415,7 @@ def _proportions(f, psd):
     """Eq. (5-16) proportions, NaN when the analysed band misses 0.1-10 Hz."""
     try:
         return comfort.band_proportions(f, psd)
-    except comfort.SpectrumError:
+    except ParameterError:
         return np.full(len(comfort.THESIS_RIDE_BANDS), np.nan)
 
 
@@ -491,7 +491,7 @@ def ride_response(model, speed_kmh: float, conicity: float, track: str = "thesis
     ------
     ParameterError
         Non-finite or non-positive speed, conicity, band; bad n_freq.
-    track_fmu.irregularities.IrregularitySourceError
+    bogie_core.errors.ParameterError
         Unknown track source or cross-level quantity.
     InstabilityError
         The vehicle is unstable at this speed and conicity.
@@ -716,7 +716,7 @@ class RideTimeHistory:
         return {s: float(np.sqrt(np.mean(x ** 2))) * 1e3 for s, x in self.stroke.items()}
 
     def weighted_rms_mg(self, settle: float = 5.0) -> dict:
-        """W_d-weighted rms [mg] with :func:`bogie.comfort.apply_wd` (causal digital filter).
+        """W_d-weighted rms [mg] with :func:`bogie.analysis.comfort.apply_wd` (causal digital filter).
 
         Periodic records are filtered over two periods and the second is kept
         (the filter's start-up transient has died out); otherwise the first
@@ -780,7 +780,7 @@ def simulate_ride_time_domain(model, speed_kmh: float, conicity: float, track: s
     ------
     ParameterError
         Bad speed, conicity, duration, dt, band.
-    track_fmu.irregularities.IrregularitySourceError
+    bogie_core.errors.ParameterError
         Unknown track source.
     InstabilityError
         The vehicle is unstable (no stationary response).

@@ -15,9 +15,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from track_fmu.geometry import CubicParabolaTransition, Curve, Route, Straight, linearised_frame_offsets
-from vehicle_fmu.errors import ModelError, ParameterError
-from vehicle_fmu.forcing import cant_deficiency_force, curvature_creep_force, frame_displacements
+from bogie_core.errors import ModelError, ParameterError
+from track_fmu.geometry import (
+    CubicParabolaTransition,
+    Curve,
+    Route,
+    Straight,
+    linearised_frame_offsets,
+)
+from vehicle_fmu.forcing import (
+    cant_deficiency_force,
+    curvature_creep_force,
+    frame_displacements,
+)
 from vehicle_fmu.state_space import discretise_foh
 from vehicle_fmu.steady import wheelset_kinematics
 from vehicle_fmu.topology import BODIES, make_bodies

@@ -15,7 +15,15 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Variability, Integer, Real, String
+from pythonfmu import (
+    Boolean,
+    Fmi2Causality,
+    Fmi2Initial,
+    Fmi2Variability,
+    Integer,
+    Real,
+    String,
+)
 from pythonfmu.enums import Fmi2Status
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}

@@ -3,16 +3,13 @@
 This is the one place where the FMU interfaces are defined. The Fmi2Slave
 classes register their variables from these lists, the co-simulation master
 checks FMUs against them and wires the default system from them, and the
-README's interface tables are generated from them (``python -m fmu_contracts``).
+README's interface tables are generated from them (``python -m bogie_core``).
 Pure data: no numpy, no pythonfmu, no fmpy. Every FMU ships this package.
 
 Any controller FMU that has the variables of :data:`CONTROLLER` can replace
 another one.
 
-Lever slots: signals that exist per steering lever use the slots L1..L4 =
-leading-bogie outboard, leading inboard, trailing outboard, trailing inboard
-lever (Model I). Model II has one lever a bogie, in slots L1 (leading) and L3
-(trailing); its L2 and L4 are unused (inputs ignored, outputs zero).
+Lever slots and the other domain names: see :mod:`bogie_core.names`.
 """
 from __future__ import annotations
 
@@ -25,19 +22,22 @@ __all__ = [
     "interface_table_markdown",
 ]
 
-LEVER_SLOTS = ("L1", "L2", "L3", "L4")
-WHEELSETS = ("w1", "w2", "w3", "w4")
-BODIES_WITH_FRAMES = ("w1", "w2", "w3", "w4", "TL", "TR")  # local frames relative to the carbody's
-POINTS = ("A", "B", "C", "D", "E")
-DOFS = ("y_w1", "psi_w1", "y_w2", "psi_w2", "y_w3", "psi_w3", "y_w4", "psi_w4",
-        "y_TL", "psi_TL", "phi_TL", "y_TR", "psi_TR", "phi_TR", "y_b", "psi_b", "phi_b")
-
-# joint-B states reported by the vehicle (Li, thesis, Sec. 7.1.2-7.1.3)
-JOINT_B_FREE, JOINT_B_RESTORING, JOINT_B_LOCKED = 0, 1, 2
-# joint-B commands sent by a controller
-COMMAND_FREE, COMMAND_LOCK = 0, 1
-# controller mode per bogie
-MODE_CONVENTIONAL, MODE_PERFECT_STEERING, MODE_RESTORING = 0, 1, 2
+from bogie_core.names import (
+    BODIES_WITH_FRAMES,
+    COMMAND_FREE,
+    COMMAND_LOCK,
+    DOFS,
+    JOINT_B_FREE,
+    JOINT_B_LOCKED,
+    JOINT_B_RESTORING,
+    LEVER_SLOTS,
+    MODE_CONVENTIONAL,
+    MODE_PERFECT_STEERING,
+    MODE_RESTORING,
+    VEHICLE_REAL_INPUTS,
+    WHEELSETS,
+)
+from bogie_core.names import FLOOR_POINTS as POINTS
 
 
 @dataclass(frozen=True)
@@ -231,3 +231,13 @@ def interface_table_markdown() -> str:
             lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit} | {v.description} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _check_vehicle_input_order():
+    real_inputs = tuple(v.name for v in VEHICLE if v.causality == "input" and v.type == "Real")
+    names = real_inputs[:len(VEHICLE_REAL_INPUTS)]
+    if names != VEHICLE_REAL_INPUTS:  # the vehicle's (37,) input vector is read in this order
+        raise AssertionError(f"vehicle contract inputs {names} differ from names.VEHICLE_REAL_INPUTS")
+
+
+_check_vehicle_input_order()

@@ -37,10 +37,10 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vehicle_fmu.errors import BogieError
+from bogie_core.errors import StudyError
 
 __all__ = [
-    "ANALYSES", "Axis", "Study", "StudyError", "SweepError", "SweepResult", "validate_study", "study_from_dict",
+    "ANALYSES", "Axis", "Study", "StudyError", "StudyError", "SweepResult", "validate_study", "study_from_dict",
     "load_study", "resolve_study", "builtin_studies", "expand_cases", "case_id", "run_case", "run_cases",
     "run_study", "table_columns", "read_results", "plot_study",
 ]
@@ -49,31 +49,6 @@ MAX_CASES = 1_000_000
 _RESULTS = "results.csv"
 _PARQUET = "results.parquet"
 _STUDY_JSON = "study.json"
-
-
-class StudyError(BogieError, ValueError):
-    """A study file or dict is invalid; ``problems`` lists every problem found.
-
-    Parameters
-    ----------
-    problems : list of str or str
-    source : str, optional
-        The study file (named in the message).
-    """
-
-    def __init__(self, problems, source=None):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = list(problems)
-        self.source = source
-        where = f"study {source}" if source else "study"
-        n = len(self.problems)
-        head = f"{where}: {n} problem{'s' if n != 1 else ''} (nothing was run):"
-        super().__init__("\n".join([head] + [f"  - {p}" for p in self.problems]))
-
-
-class SweepError(BogieError, ValueError):
-    """A study cannot be run as asked (output folder of another study, missing Dask, bad executor...)."""
 
 
 # ----------------------------------------------------------------------------------------- names
@@ -199,7 +174,7 @@ _TRACKS = ("thesis",) + tuple(f"fra{c}" for c in range(1, 7))
 
 ANALYSES = {a.name: a for a in [
     Analysis(
-        "critical-speed", "linear critical speed by bracketing and bisection (bogie.stability.critical_speed)",
+        "critical-speed", "linear critical speed by bracketing and bisection (bogie.analysis.stability.critical_speed)",
         {"conicity": 0.2},
         {"vmax_kmh": (540.0, "positive", "scan limit [km/h]"),
          "scan_step_kmh": (10.0, "positive", "bracketing grid step [km/h]"),
@@ -207,7 +182,7 @@ ANALYSES = {a.name: a for a in [
          "classify": (False, "bool", "also classify the instability (columns instability, mode_*)")},
         "model-1-set-2", ("critical_speed_kmh",)),
     Analysis(
-        "ride", "frequency-domain ride: ISO 2631 weighted rms at A-E and stroke rms (bogie.ride.ride_response)",
+        "ride", "frequency-domain ride: ISO 2631 weighted rms at A-E and stroke rms (bogie.analysis.ride.ride_response)",
         {"speed_kmh": 200.0, "conicity": 0.1},
         {"track": ("thesis", _TRACKS, "track PSD"),
          "f_min": (0.1, "positive", "lowest frequency [Hz]"),
@@ -215,12 +190,12 @@ ANALYSES = {a.name: a for a in [
          "n_freq": (2000, "count", "log-spaced frequencies")},
         "model-1-set-2", ("max_weighted_rms_mg",)),
     Analysis(
-        "curving", "steady curving on a uniform curve (bogie.curving.steady_curving)",
+        "curving", "steady curving on a uniform curve (bogie.analysis.curving.steady_curving)",
         {"radius": 200.0, "conicity": 0.3, "cant_deficiency": 0.0},
         {"necessary_conicity": (False, "bool", "also compute the necessary conicity (column necessary_conicity)")},
         "model-1-set-2", ("max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad")),
     Analysis(
-        "cosim", "co-simulation of the default scenario (bogie.scenarios.default_scenario, bogie.master.Master)",
+        "cosim", "co-simulation of the default scenario (bogie.cosim.scenarios.default_scenario, bogie.cosim.master.Master)",
         {"speed_kmh": 80.0, "conicity": 0.2, "controller": "curve-detection", "seed": 1},
         {"scenario": ("default", ("default",), "built-in scenario"),
          "stop_time": (None, "positive-or-none", "stop time [s] (default: the route's end)"),
@@ -461,7 +436,7 @@ def _check_value(name, value, ctx, problems, where, base_dir):
             problems.append(f"{where}: joint_b must be 'free' or 'locked', got {value!r}")
         return value
     if name == "controller":
-        from bogie.scenarios import CONTROLLER_FMUS
+        from bogie.cosim.scenarios import CONTROLLER_FMUS
 
         if not isinstance(value, str):
             problems.append(f"{where}: controller must be a name or a path, got {value!r}")
@@ -847,7 +822,7 @@ def expand_cases(study: Study) -> list:
 
 def _vehicle_params(preset, values):
     """VehicleParameters of ``preset`` with plain and derived values applied."""
-    from vehicle_fmu.errors import ParameterError
+    from bogie_core.errors import ParameterError
     from vehicle_fmu.parameters import vehicle_parameters, with_values
 
     values = dict(values)
@@ -872,7 +847,7 @@ def _vehicle_params(preset, values):
 
 
 def _ratio(kw, kb):
-    from vehicle_fmu.errors import ParameterError
+    from bogie_core.errors import ParameterError
 
     if not kb > 0:
         raise ParameterError("k_ppsi_locked without alpha needs a carbody-side spring > 0 to keep their ratio")
@@ -894,7 +869,7 @@ def _model(preset, joint_b, veh):
 
 
 def _run_critical_speed(spec, inputs, opts, bundle):
-    from bogie.stability import critical_speed
+    from bogie.analysis.stability import critical_speed
 
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
@@ -909,7 +884,7 @@ def _run_critical_speed(spec, inputs, opts, bundle):
 
 
 def _run_ride(spec, inputs, opts, bundle):
-    from bogie.ride import ride_response
+    from bogie.analysis.ride import ride_response
 
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
@@ -922,7 +897,7 @@ def _run_ride(spec, inputs, opts, bundle):
 
 
 def _run_curving(spec, inputs, opts, bundle):
-    from bogie.curving import necessary_conicity, steady_curving
+    from bogie.analysis.curving import necessary_conicity, steady_curving
 
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
@@ -972,8 +947,8 @@ def _vehicle_overrides(preset, veh) -> str:
 
 
 def _run_cosim(spec, inputs, opts, bundle):
-    from bogie.master import CoSimulationError, Master
-    from bogie.scenarios import CONTROLLER_FMUS, default_scenario
+    from bogie.cosim.master import CoSimulationError, Master
+    from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario
 
     preset, _, veh, inp = _split(inputs)
     overrides = _vehicle_overrides(preset, veh)
@@ -984,7 +959,7 @@ def _run_cosim(spec, inputs, opts, bundle):
             ctrl = str(fmu_dir / bundle["controllers"][ctrl])
     else:
         if not spec.get("fmu_dir"):
-            raise SweepError("co-simulation case without FMUs: give fmu_dir in the spec or an FMU bundle")
+            raise StudyError("co-simulation case without FMUs: give fmu_dir in the spec or an FMU bundle")
         fmu_dir = Path(spec["fmu_dir"])
         if ctrl not in CONTROLLER_FMUS:
             ctrl = spec["controller_paths"].get(ctrl, ctrl)
@@ -1236,11 +1211,11 @@ class _SerialBackend:
 
 def _code_archive() -> Path:
     """A zip of this project's Python packages, for Client.upload_file (workers without the project)."""
-    from bogie.build import ROOT
+    from bogie.cosim.build import ROOT
 
     path = Path(tempfile.mkdtemp(prefix="bogie_code_")) / "bogie_project.zip"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for pkg in ("vehicle_fmu", "track_fmu", "controller_fmu", "fmu_contracts", "bogie"):
+        for pkg in ("vehicle_fmu", "track_fmu", "controller_fmu", "bogie_core", "bogie"):
             for f in sorted((ROOT / pkg).rglob("*")):
                 if f.is_file() and "__pycache__" not in f.parts and f.suffix in (".py", ".toml", ".json"):
                     zf.write(f, f.relative_to(ROOT).as_posix())
@@ -1251,7 +1226,7 @@ def _probe():
     """Run on a Dask worker before the cases: imports the analysis code."""
     import importlib
 
-    importlib.import_module("bogie.stability")
+    importlib.import_module("bogie.analysis.stability")
     importlib.import_module("vehicle_fmu.assembly")
 
     return os.getpid()
@@ -1272,7 +1247,7 @@ class _DaskBackend:
 
             from distributed import Client, LocalCluster
         except ImportError:
-            raise SweepError("--dask needs dask.distributed: pip install 'perfect-steering-bogie[dask]' "
+            raise StudyError("--dask needs dask.distributed: pip install 'perfect-steering-bogie[dask]' "
                              "(or pip install 'dask[distributed]')") from None
         self.spec = spec
         if self.address == "local":
@@ -1288,14 +1263,14 @@ class _DaskBackend:
             try:
                 self.client = Client(self.address, timeout=30)
             except OSError as exc:
-                raise SweepError(f"cannot reach the Dask scheduler at {self.address!r}: {exc}") from None
+                raise StudyError(f"cannot reach the Dask scheduler at {self.address!r}: {exc}") from None
         if self.upload_code:
             self.client.upload_file(str(_code_archive()))
         try:  # the workers must be able to import this project (and so unpickle run_cases)
             self.client.submit(_probe, pure=False).result(timeout=120)
         except Exception as exc:
             self.close()
-            raise SweepError(f"the Dask workers at {self.address!r} cannot run the cases ({_one_line(exc)}): "
+            raise StudyError(f"the Dask workers at {self.address!r} cannot run the cases ({_one_line(exc)}): "
                              "install this project on them or pass --upload-code") from None
         # the FMUs go to every worker once (broadcast); each task names the scattered bundle
         self.bundle = self.client.scatter([bundle], broadcast=True)[0] if bundle is not None else None
@@ -1324,7 +1299,7 @@ class _DaskBackend:
 
 def _fmu_bundle(study, fmu_dir) -> dict:
     """The FMU files a co-simulation study needs, as bytes (for workers without the client's filesystem)."""
-    from bogie.scenarios import CONTROLLER_FMUS
+    from bogie.cosim.scenarios import CONTROLLER_FMUS
 
     fmu_dir = Path(fmu_dir)
     ctrls = {v for a in study.axes if a.name == "controller" for v in a.values}
@@ -1345,8 +1320,8 @@ def _fmu_bundle(study, fmu_dir) -> dict:
 
 
 def _ensure_fmus(study, fmu_dir):
-    from bogie.build import build_fmus
-    from bogie.scenarios import CONTROLLER_FMUS
+    from bogie.cosim.build import build_fmus
+    from bogie.cosim.scenarios import CONTROLLER_FMUS
 
     fmu_dir = Path(fmu_dir)
     ctrls = {v for a in study.axes if a.name == "controller" for v in a.values}
@@ -1443,18 +1418,18 @@ def run_study(study: Study, out_dir, executor: str = "local", dask_address: str 
 
     Raises
     ------
-    SweepError
+    StudyError
         Bad executor or workers, the folder holds another study's results, Dask missing or unreachable.
     """
     started = time.perf_counter()
     if executor not in ("local", "dask", "serial"):
-        raise SweepError(f"executor must be 'local', 'dask' or 'serial', got {executor!r}")
+        raise StudyError(f"executor must be 'local', 'dask' or 'serial', got {executor!r}")
     if executor == "dask" and not dask_address:
-        raise SweepError("executor 'dask' needs dask_address (a scheduler address or 'local')")
+        raise StudyError("executor 'dask' needs dask_address (a scheduler address or 'local')")
     if not (isinstance(workers, int) and workers >= 1):
-        raise SweepError(f"workers must be an integer >= 1, got {workers!r}")
+        raise StudyError(f"workers must be an integer >= 1, got {workers!r}")
     if chunk_size is not None and not (isinstance(chunk_size, int) and chunk_size >= 1):
-        raise SweepError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+        raise StudyError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, study_path, pq_path = out_dir / _RESULTS, out_dir / _STUDY_JSON, out_dir / _PARQUET
@@ -1467,7 +1442,7 @@ def run_study(study: Study, out_dir, executor: str = "local", dask_address: str 
         except (OSError, ValueError):
             old = None
         if old is not None and old != study.fingerprint():
-            raise SweepError(f"{out_dir} holds results of a different study (analysis, preset, joint_b, set or "
+            raise StudyError(f"{out_dir} holds results of a different study (analysis, preset, joint_b, set or "
                              "options differ): use another output folder or --restart to discard them")
     study_path.write_text(json.dumps(study.to_dict(), indent=1, default=repr))
 
@@ -1478,7 +1453,7 @@ def run_study(study: Study, out_dir, executor: str = "local", dask_address: str 
     if csv_path.is_file():
         old_rows = _read_rows(csv_path, header)
         if old_rows is None:
-            raise SweepError(f"{csv_path} has other columns than this study's table: use another output folder "
+            raise StudyError(f"{csv_path} has other columns than this study's table: use another output folder "
                              "or --restart")
         for r in old_rows:
             if retry_failed and r[-1]:
@@ -1491,7 +1466,7 @@ def run_study(study: Study, out_dir, executor: str = "local", dask_address: str 
     spec = study.spec()
     bundle = None
     if study.analysis == "cosim" and todo:
-        from bogie.build import DEFAULT_DEST
+        from bogie.cosim.build import DEFAULT_DEST
 
         fmu_dir = Path(fmu_dir or DEFAULT_DEST).resolve()
         _ensure_fmus(study, fmu_dir)

@@ -13,17 +13,19 @@ import sys
 
 import numpy as np
 
-from vehicle_fmu.errors import BogieError
+from bogie_core.errors import BogieError, ParameterError
 from vehicle_fmu.parameters import (
-    DERIVED_PARAMETERS, PARAMETER_SPECS, PRESETS, effective_stiffnesses, get_preset, parameter_source,
-    parse_override, vehicle_parameters,
+    DERIVED_PARAMETERS,
+    PARAMETER_SPECS,
+    PRESETS,
+    effective_stiffnesses,
+    get_preset,
+    parameter_source,
+    parse_override,
+    vehicle_parameters,
 )
 
 EXIT_BAD_INPUT = 2
-
-
-class CLIError(BogieError, ValueError):
-    """Bad command-line input."""
 
 
 # ------------------------------------------------------------------ shared options
@@ -54,7 +56,7 @@ def _build(args):
     overrides = dict(parse_override(s) for s in args.set)
     params = vehicle_parameters(args.vehicle, overrides, alpha=args.alpha)
     if args.locked and not params.vehicle_type.startswith("model"):
-        raise CLIError(f"--locked applies to Model I/II presets (they have levers); {args.vehicle!r} has none")
+        raise ParameterError(f"--locked applies to Model I/II presets (they have levers); {args.vehicle!r} has none")
     return build_vehicle(params, "locked" if args.locked else "free")
 
 
@@ -138,7 +140,11 @@ def cmd_presets(args):
 # ------------------------------------------------------------------ curving
 
 def cmd_curving(args):
-    from bogie.curving import necessary_conicity, perfect_steering_report, steady_curving
+    from bogie.analysis.curving import (
+        necessary_conicity,
+        perfect_steering_report,
+        steady_curving,
+    )
 
     model = _build(args)
     results = [steady_curving(model, R, lam, args.cant_deficiency) for R in args.radius for lam in args.conicity]
@@ -146,7 +152,7 @@ def cmd_curving(args):
     lam_n = {R: necessary_conicity(model, R, args.cant_deficiency, clearance) for R in args.radius}
     ps = perfect_steering_report(model)
     if args.plot:
-        from bogie.plots import plot_curving
+        from bogie.analysis.plots import plot_curving
 
         plot_curving([r for r in results if r.radius == args.radius[0]], args.plot,
                      f"{args.vehicle}: steady curving, R = {args.radius[0]:g} m, phi_d = {args.cant_deficiency:g}")
@@ -179,14 +185,14 @@ def cmd_curving(args):
 # ------------------------------------------------------------------ transition
 
 def cmd_transition(args):
-    from bogie.transition import kinematic_transition, thesis_transition_route
+    from bogie.analysis.transition import kinematic_transition, thesis_transition_route
 
     model = _build(args)
     route = thesis_transition_route(args.length, args.y_l, lead_in=args.lead_in, curve_length=args.curve_length)
     results = [kinematic_transition(model, lam, route, step=args.step, cant_deficiency=args.cant_deficiency)
                for lam in args.conicity]
     if args.plot:
-        from bogie.plots import plot_transition
+        from bogie.analysis.plots import plot_transition
 
         plot_transition(results, args.plot, f"{args.vehicle}: kinematic state on the cubic parabola "
                                             f"(L = {args.length:g} m, y_L = {args.y_l:g} m)")
@@ -216,22 +222,27 @@ def _parse_axis(spec, what):
     try:
         start, stop, n = float(start), float(stop), int(n)
     except ValueError:
-        raise CLIError(f"--map {what} axis {spec!r}: START and STOP must be numbers and N an integer") from None
+        raise ParameterError(f"--map {what} axis {spec!r}: START and STOP must be numbers and N an integer") from None
     if name not in PARAMETER_SPECS and name not in DERIVED_PARAMETERS and name != "conicity":
         from vehicle_fmu.parameters import _unknown_parameter_message
 
-        raise CLIError(f"--map {what} axis: {_unknown_parameter_message(name)}")
+        raise ParameterError(f"--map {what} axis: {_unknown_parameter_message(name)}")
     if n < 2:
-        raise CLIError(f"--map {what} axis {name}: N must be >= 2, got {n}")
+        raise ParameterError(f"--map {what} axis {name}: N must be >= 2, got {n}")
     if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
-        raise CLIError(f"--map {what} axis {name}: START and STOP must be finite and different")
+        raise ParameterError(f"--map {what} axis {name}: START and STOP must be finite and different")
     if start > 0 and stop > 0 and max(start, stop) / min(start, stop) > 50:
         return name, np.geomspace(start, stop, n)
     return name, np.linspace(start, stop, n)
 
 
 def cmd_stability(args):
-    from bogie.stability import critical_speed, critical_speed_map, minimum_conicities, root_locus
+    from bogie.analysis.stability import (
+        critical_speed,
+        critical_speed_map,
+        minimum_conicities,
+        root_locus,
+    )
 
     model = _build(args)
     kw = dict(vmax_kmh=args.vmax_kmh, scan_step_kmh=args.scan_step_kmh, tolerance_kmh=args.tolerance_kmh)
@@ -241,7 +252,7 @@ def cmd_stability(args):
         cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
                                   joint_b=model.joint_b, workers=args.workers, **kw)
         if args.plot:
-            from bogie.plots import plot_map
+            from bogie.analysis.plots import plot_map
 
             plot_map(cmap, args.plot, f"{args.vehicle} ({_describe(model)}): critical speed [km/h]")
         if args.json:
@@ -261,7 +272,7 @@ def cmd_stability(args):
         locus = root_locus(model, args.conicity[0], speeds)
         locus["conicity"] = args.conicity[0]
     if args.plot:
-        from bogie.plots import plot_stability
+        from bogie.analysis.plots import plot_stability
 
         plot_stability(results, locus, args.plot, f"{args.vehicle} ({_describe(model)})")
     if args.json:
@@ -292,13 +303,13 @@ def cmd_stability(args):
 # ------------------------------------------------------------------ ride
 
 def cmd_ride(args):
-    from bogie.ride import ride_response
+    from bogie.analysis.ride import ride_response
 
     model = _build(args)
     results = [ride_response(model, v, lam, track=args.track, f_min=args.f_min, f_max=args.f_max, n_freq=args.n_freq)
                for v in args.speed_kmh for lam in args.conicity]
     if args.plot:
-        from bogie.plots import plot_ride
+        from bogie.analysis.plots import plot_ride
 
         plot_ride(results[:1], args.plot, f"{args.vehicle} ({_describe(model)}), track {args.track}")
     if args.json:
@@ -414,10 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     _output_options(p)
     p.set_defaults(func=cmd_ride)
 
-    from bogie import cosim_cli, sweep_cli
+    from bogie.cli import cosim, sweep
 
-    cosim_cli.add_commands(sub)
-    sweep_cli.add_commands(sub)
+    cosim.add_commands(sub)
+    sweep.add_commands(sub)
     return ap
 
 

@@ -10,17 +10,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DEST = ROOT / "fmus"
 
 # model name -> (slave script, shipped package folders)
 FMU_SOURCES = {
-    "BogieVehicle": ("vehicle_fmu/vehicle_slave.py", ("vehicle_fmu", "fmu_contracts")),
-    "BogieTrack": ("track_fmu/track_slave.py", ("track_fmu", "fmu_contracts")),
-    "ControllerCurveDetection": ("controller_fmu/curve_detection_slave.py", ("controller_fmu", "fmu_contracts")),
-    "ControllerAlwaysLocked": ("controller_fmu/always_locked_slave.py", ("controller_fmu", "fmu_contracts")),
-    "ControllerAlwaysFree": ("controller_fmu/always_free_slave.py", ("controller_fmu", "fmu_contracts")),
-    "ControllerCurvaturePreview": ("controller_fmu/curvature_preview_slave.py", ("controller_fmu", "fmu_contracts")),
+    "BogieVehicle": ("vehicle_fmu/vehicle_slave.py", ("vehicle_fmu", "bogie_core")),
+    "BogieTrack": ("track_fmu/track_slave.py", ("track_fmu", "bogie_core")),
+    "ControllerCurveDetection": ("controller_fmu/curve_detection_slave.py", ("controller_fmu", "bogie_core")),
+    "ControllerAlwaysLocked": ("controller_fmu/always_locked_slave.py", ("controller_fmu", "bogie_core")),
+    "ControllerAlwaysFree": ("controller_fmu/always_free_slave.py", ("controller_fmu", "bogie_core")),
+    "ControllerCurvaturePreview": ("controller_fmu/curvature_preview_slave.py", ("controller_fmu", "bogie_core")),
 }
 CONTROLLERS = tuple(n for n in FMU_SOURCES if n.startswith("Controller"))
 
@@ -29,7 +29,7 @@ def build_fmu(name: str, dest: str | Path = DEFAULT_DEST) -> Path:
     """Build FMU ``name`` (a key of :data:`FMU_SOURCES`) into ``dest``; returns the .fmu path."""
     from pythonfmu.builder import FmuBuilder
 
-    from vehicle_fmu.errors import UnknownNameError
+    from bogie_core.errors import UnknownNameError
 
     if name not in FMU_SOURCES:
         raise UnknownNameError(f"unknown FMU {name!r}; choose from {', '.join(FMU_SOURCES)}")

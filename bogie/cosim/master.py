@@ -2,7 +2,7 @@
 
 The master knows the FMUs only through their modelDescription.xml, the
 variable names of the connections and the interface contracts of
-:mod:`fmu_contracts` (components named ``track``, ``vehicle`` and
+:mod:`bogie_core.contracts` (components named ``track``, ``vehicle`` and
 ``controller`` are checked against their contract before the run). It never
 imports the physics.
 
@@ -32,24 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_contracts import INTERFACES
-from vehicle_fmu.errors import BogieError
+from bogie_core.contracts import INTERFACES
+from bogie_core.errors import CoSimulationError, SystemDescriptionError
 
 _TYPES = ("Real", "Integer", "Boolean")
-
-
-class MasterError(BogieError, ValueError):
-    """The system cannot be run: every problem found is listed."""
-
-    def __init__(self, problems):
-        if isinstance(problems, str):
-            problems = [problems]
-        self.problems = list(problems)
-        super().__init__("system check failed:\n  - " + "\n  - ".join(self.problems))
-
-
-class CoSimulationError(BogieError, RuntimeError):
-    """A co-simulation stopped: which component, when, and what it said."""
 
 
 # ------------------------------------------------------------------------------------- checks
@@ -205,7 +191,7 @@ def _set_start_value(inst, name, value):
     elif v.type == "String":
         inst.fmu.setString(vr, [str(value)])
     else:  # pragma: no cover
-        raise MasterError(f"component {inst.name}: parameter {name} has unsupported type {v.type}")
+        raise SystemDescriptionError(f"component {inst.name}: parameter {name} has unsupported type {v.type}")
 
 
 @dataclass
@@ -226,7 +212,7 @@ class RunResult:
 
 @dataclass
 class Master:
-    """Fixed-step master over a :class:`bogie.ssp.SystemDescription`.
+    """Fixed-step master over a :class:`bogie.cosim.ssp.SystemDescription`.
 
     Parameters
     ----------
@@ -257,7 +243,7 @@ class Master:
         """Check, initialise and co-simulate; always terminates and frees every instance."""
         problems = check_system(self.system)
         if problems:
-            raise MasterError(problems)
+            raise SystemDescriptionError(problems, "system check failed")
         from fmpy import extract
 
         out_dir = Path(self.out_dir)
@@ -315,7 +301,7 @@ class Master:
                 bar.update(n_done - bar.n)
                 bar.close()
             summary["status"] = "completed"
-        except MasterError:
+        except SystemDescriptionError:
             raise
         except CoSimulationError as exc:
             summary["status"] = "failed"
@@ -340,8 +326,12 @@ class Master:
     # --------------------------------------------------------------------------- set-up
     def _instantiate(self, extract, tmp):
         from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, \
-            fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         for comp in self.system.components:
             unzip = extract(str(comp.fmu_path), unzipdir=str(tmp / comp.name))
@@ -433,7 +423,7 @@ class Master:
                 comp, _, var = item.partition(".")
                 inst = self.instances.get(comp)
                 if inst is None or var not in inst.vars:
-                    raise MasterError(f"record: unknown variable {item}")
+                    raise SystemDescriptionError(f"record: unknown variable {item}")
                 columns.append((comp, var, inst.vars[var].type))
         else:
             for inst in self.instances.values():
