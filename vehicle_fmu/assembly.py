@@ -9,7 +9,9 @@ Massless levers: the lever angles theta are extra coordinates of ``a``. With
 joint B free they carry no inertia and no damper, so they are condensed
 exactly (static condensation) into E; with joint B locked theta is held, so
 the lever is part of the bogie frame and its rods act as primary and
-secondary yaw springs b^2 k_w, b^2 k_b (Li, thesis, Sec. 7.2).
+secondary yaw springs b^2 k_w, b^2 k_b (Li, thesis, Sec. 7.2). The thesis's
+own reading of the locked form (one secondary yaw spring b^2 k_b a bogie) is
+the ``locked_form="thesis"`` topology (:data:`vehicle_fmu.topology.LOCKED_FORMS`).
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from bogie_core.errors import ModelError, ParameterError
 from .parameters import validate_parameters
 from .topology import (
     DOF_INDEX,
+    LOCKED_FORMS,
     DOF_NAMES,
     N_DOF,
     WHEELSETS,
@@ -79,7 +82,7 @@ def compatibility_matrix(topology: Topology, params) -> tuple[np.ndarray, np.nda
         else:  # pragma: no cover - topology only makes the three kinds
             raise ModelError(f"element {el.name!r} of unknown kind {type(el).__name__}")
         rows.append(row)
-        ks.append(getattr(params, el.stiffness))
+        ks.append(getattr(params, el.stiffness) * getattr(el, "factor", 1.0))
         damping = getattr(el, "damping", None)
         cs.append(getattr(params, damping) if damping else 0.0)
     return np.array(rows), np.array(ks), np.array(cs)
@@ -190,6 +193,11 @@ class VehicleModel:
         With joint B locked at theta = 0: the moment the lever's rods exert
         about joint A per unit coordinate [N*m per m or rad]; the pin at joint B
         carries T = -lever_moment @ q / d.
+    locked_form : str
+        Reading of the locked form (:data:`vehicle_fmu.topology.LOCKED_FORMS`): ``"levers"``
+        (explicit levers held; the default and what the FMU's joint B does) or ``"thesis"`` (the
+        thesis's conventional vehicle: no levers, one k_spsi = b^2 k_b a bogie). Only meaningful when
+        ``joint_b == "locked"``; a free model is always ``"levers"``.
     """
 
     params: object
@@ -205,6 +213,7 @@ class VehicleModel:
     E_ext: np.ndarray
     lever_gain: np.ndarray
     lever_moment: np.ndarray
+    locked_form: str = "levers"
 
     @property
     def element_names(self) -> tuple:
@@ -257,7 +266,7 @@ class VehicleModel:
         return self.a[i, :N_DOF] + self.a[i, N_DOF:] @ self.lever_gain
 
 
-def build_vehicle(params, joint_b: str = "free") -> VehicleModel:
+def build_vehicle(params, joint_b: str = "free", locked_form: str = "levers") -> VehicleModel:
     """Assemble the vehicle model.
 
     Parameters
@@ -266,6 +275,11 @@ def build_vehicle(params, joint_b: str = "free") -> VehicleModel:
         Validated parameters (see :func:`vehicle_fmu.parameters.vehicle_parameters`).
     joint_b : {"free", "locked"}
         State of joint B of every lever (Li, thesis, Sec. 7.1.2, Fig. 7.1).
+    locked_form : {"levers", "thesis"}
+        Reading of the locked form (Sec. 7.2; see :data:`vehicle_fmu.topology.LOCKED_FORMS`):
+        the explicit levers held at theta = 0 (default), or the thesis's conventional vehicle with
+        k_ppsi = b^2 k_w per wheelset and one k_spsi = b^2 k_b = k_ppsi/alpha per bogie. Ignored
+        when joint B is free.
 
     Returns
     -------
@@ -281,9 +295,13 @@ def build_vehicle(params, joint_b: str = "free") -> VehicleModel:
     problems = validate_parameters(params)
     if joint_b not in JOINT_B_STATES:
         problems.append(f"joint_b must be one of {', '.join(JOINT_B_STATES)}, got {joint_b!r}")
+    if locked_form not in LOCKED_FORMS:
+        problems.append(f"locked_form must be one of {', '.join(LOCKED_FORMS)}, got {locked_form!r}")
     if problems:
         raise ParameterError(problems)
-    topology = vehicle_topology(params)
+    if joint_b == "free":
+        locked_form = "levers"
+    topology = vehicle_topology(params, locked_form)
     a, k, c = compatibility_matrix(topology, params)
     E_ext = a.T @ (k[:, None] * a)
     C_ext = a.T @ (c[:, None] * a)
@@ -310,7 +328,35 @@ def build_vehicle(params, joint_b: str = "free") -> VehicleModel:
         params=params, topology=topology, joint_b=joint_b, a=a, k=k, c=c,
         M=mass_matrix(params), E=E, C=C_ext[:N_DOF, :N_DOF].copy(),
         G0=creep_damping_per_speed(params), E_ext=E_ext, lever_gain=gain, lever_moment=moment,
+        locked_form=locked_form,
     )
+
+
+def locked_yaw_stiffnesses(params, locked_form: str = "levers") -> dict:
+    """Yaw stiffnesses the steering linkages give in a locked form (Li, thesis, Sec. 7.2).
+
+    Read off the linkage part of the elastic matrix of ``build_vehicle(params, "locked", locked_form)``,
+    so they follow the one definition of the form (:mod:`vehicle_fmu.topology`). The preset's own
+    k_ppsi, k_spsi (zero for Models I/II) act in parallel and are not included.
+
+    Parameters
+    ----------
+    params : VehicleParameters
+        A Model I or Model II parameter set.
+    locked_form : {"levers", "thesis"}
+
+    Returns
+    -------
+    dict
+        ``k_ppsi_outboard``, ``k_ppsi_inboard`` (per wheelset of the leading bogie) and ``k_spsi``
+        (bogie frame to carbody, per bogie) [N*m/rad]; ``alpha`` = k_ppsi_outboard / k_spsi [-]
+        (NaN when k_spsi = 0).
+    """
+    E = build_vehicle(params, "locked", locked_form).group_elastic_matrix("linkage")
+    i = DOF_INDEX
+    k_o, k_i, k_s = E[i["psi_w1"], i["psi_w1"]], E[i["psi_w2"], i["psi_w2"]], -E[i["psi_TL"], i["psi_b"]]
+    return {"k_ppsi_outboard": float(k_o), "k_ppsi_inboard": float(k_i), "k_spsi": float(k_s),
+            "alpha": float(k_o / k_s) if k_s else float("nan")}
 
 
 def nullity(E: np.ndarray, rtol: float = 1e-9) -> int:
@@ -327,5 +373,6 @@ def wheelset_index(i: int) -> tuple[int, int]:
 __all__ = [
     "JOINT_B_STATES", "LinearRailSystem", "VehicleModel", "build_vehicle", "compatibility_matrix", "mass_matrix",
     "creep_damping_per_speed", "creep_stiffness", "irregularity_input_matrix", "nullity", "wheelset_index",
+    "locked_yaw_stiffnesses", "LOCKED_FORMS",
     "DOF_NAMES", "WHEELSETS",
 ]

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from bogie_core.errors import ModelError
+from bogie_core.errors import ModelError, ParameterError
 
 from .parameters import lever_lengths
 
@@ -39,6 +39,15 @@ DOF_INDEX = {name: i for i, name in enumerate(DOF_NAMES)}
 WHEELSETS = ("w1", "w2", "w3", "w4")
 BOGIES = ("TL", "TR")
 BODIES = WHEELSETS + BOGIES + ("b",)
+LOCKED_FORMS = ("levers", "thesis")
+"""The two readings of the locked (conventional) form of Models I and II (Li, thesis, Sec. 7.2).
+
+``levers``: the explicit levers held at theta = 0 (what joint B of the vehicle FMU does); every rod
+becomes a yaw spring b^2*k, so Model I (two levers, two carbody rods a bogie) has 2*b^2*k_b of
+secondary yaw stiffness a bogie. ``thesis``: the thesis's conventional vehicle (Table 3.5) with
+k_ppsi = b^2*k_w per wheelset and one k_spsi = b^2*k_b = k_ppsi/alpha per bogie, everything else as
+the preset (:func:`thesis_locked_linkage`). The two coincide for Model II (one lever a bogie).
+"""
 
 
 @dataclass(frozen=True)
@@ -98,6 +107,7 @@ class RotationalSpring:
     body_j: str | None
     stiffness: str
     damping: str | None = None
+    factor: float = 1.0  # element stiffness = factor * params.<stiffness> (b^2 for a rod's N/m spring)
 
 
 @dataclass(frozen=True)
@@ -203,7 +213,45 @@ def conventional_suspension(params, bodies) -> list:
     return elements
 
 
-def vehicle_topology(params) -> Topology:
+def thesis_locked_linkage(params) -> list:
+    """The linkages of Model I/II in the thesis's conventional form (joint B locked, thesis reading).
+
+    Li, thesis, Sec. 7.2: primary yaw stiffness k_ppsi_o = b^2*k_wo, k_ppsi_i = b^2*k_wi per wheelset
+    and one secondary yaw stiffness k_spsi = b^2*k_b per bogie (k_b = k_bo = k_bi for Model I,
+    k_boi for Model II), so alpha = k_ppsi/k_spsi = k_w/k_b (Eq. 7-2b, 7-3b). These are the springs of
+    the conventional vehicle of Table 3.5 for which the thesis computes the locked forms' critical speeds;
+    the levers are gone (no lever angle, no pin force). Group ``linkage``.
+
+    Raises
+    ------
+    ParameterError
+        Model I with k_bo != k_bi: Sec. 7.2 defines one carbody-side spring k_b, so the thesis's
+        reading has no secondary yaw stiffness for two different ones.
+    ModelError
+        A vehicle type without levers.
+    """
+    vt = params.vehicle_type
+    b2 = params.b ** 2
+    if vt == "model-1":
+        if params.k_bo != params.k_bi:
+            raise ParameterError(
+                f"the thesis's locked form of Model I has one carbody-side spring k_b (Sec. 7.2, "
+                f"k_spsi = b^2*k_b): needs k_bo = k_bi, got k_bo = {params.k_bo:g} N/m, k_bi = {params.k_bi:g} N/m "
+                f"(use --locked-form levers, or set both)")
+        k_b = "k_bo"
+    elif vt == "model-2":
+        k_b = "k_boi"
+    else:
+        raise ModelError(f"vehicle type {vt!r} has no levers, hence no locked form")
+    elements = []
+    for T, (wo, wi) in (("TL", ("w1", "w2")), ("TR", ("w4", "w3"))):
+        elements.append(RotationalSpring(f"locked_primary_yaw_{wo}", "linkage", "psi", wo, T, "k_wo", factor=b2))
+        elements.append(RotationalSpring(f"locked_primary_yaw_{wi}", "linkage", "psi", wi, T, "k_wi", factor=b2))
+        elements.append(RotationalSpring(f"locked_secondary_yaw_{T}", "linkage", "psi", T, "b", k_b, factor=b2))
+    return elements
+
+
+def vehicle_topology(params, locked_form: str = "levers") -> Topology:
     """Build the topology of ``params.vehicle_type``.
 
     - ``conventional``: Li, thesis, Table 3.5 (primary and secondary yaw springs).
@@ -219,10 +267,17 @@ def vehicle_topology(params) -> Topology:
 
     The trailing bogie uses the same lever orientation as the leading one, which is
     what the rows of Tables 3.1 and 3.2 encode.
+
+    ``locked_form="thesis"`` (Models I/II only; joint B locked) replaces the levers and their rods by
+    the yaw springs of :func:`thesis_locked_linkage`; ``"levers"`` (default) keeps the explicit levers.
     """
+    if locked_form not in LOCKED_FORMS:
+        raise ParameterError(f"locked form must be one of {', '.join(LOCKED_FORMS)}, got {locked_form!r}")
     bodies = make_bodies(params)
     vt = params.vehicle_type
     elements = conventional_suspension(params, bodies)
+    if locked_form == "thesis":
+        return Topology(vt, bodies, (), tuple(elements + thesis_locked_linkage(params)))
     levers = []
     b = params.b
     l1, l2, l3, l4 = lever_lengths(params)

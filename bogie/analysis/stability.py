@@ -305,20 +305,21 @@ def minimum_conicities(params) -> dict:
 # --------------------------------------------------------------------------------------------
 # two-parameter critical-speed maps (Li, thesis, Figs 4.8-4.17, 7.9, 7.11)
 
-def _case_critical_speed(base_params, joint_b, values, conicity, kwargs):
+def _case_critical_speed(base_params, joint_b, values, conicity, kwargs, locked_form="levers"):
     from vehicle_fmu.assembly import build_vehicle
     from vehicle_fmu.parameters import with_values
 
     values = dict(values)
     lam = float(values.pop("conicity", conicity))
     params = with_values(base_params, values)
-    model = build_vehicle(params, joint_b)
+    model = build_vehicle(params, joint_b, locked_form)
     return critical_speed(model, lam, classify=False, **kwargs).critical_speed_kmh
 
 
 def _map_row(args):
-    base_params, joint_b, x_name, xs, y_name, y, conicity, kwargs = args
-    return [_case_critical_speed(base_params, joint_b, {x_name: x, y_name: y}, conicity, kwargs) for x in xs]
+    base_params, (joint_b, locked_form), x_name, xs, y_name, y, conicity, kwargs = args
+    return [_case_critical_speed(base_params, joint_b, {x_name: x, y_name: y}, conicity, kwargs, locked_form)
+            for x in xs]
 
 
 @dataclass(frozen=True)
@@ -348,7 +349,8 @@ class CriticalSpeedMap:
 
 
 def critical_speed_map(base_params, x_name: str, x_values, y_name: str, y_values, conicity: float = 0.1,
-                       joint_b: str = "free", workers: int = 1, progress=None, **kwargs) -> CriticalSpeedMap:
+                       joint_b: str = "free", workers: int = 1, progress=None, locked_form: str = "levers",
+                       **kwargs) -> CriticalSpeedMap:
     """Critical speed over a two-parameter grid.
 
     Parameters
@@ -360,10 +362,13 @@ def critical_speed_map(base_params, x_name: str, x_values, y_name: str, y_values
         Grid values in the parameter's SI unit.
     conicity : float
         Conicity when it is not an axis [-].
+    joint_b : {"free", "locked"}
     workers : int
         Processes to use (rows are distributed); 1 runs in this process.
     progress : callable, optional
         Called with the number of finished rows.
+    locked_form : {"levers", "thesis"}
+        Reading of the locked form when ``joint_b == "locked"`` (see :func:`vehicle_fmu.assembly.build_vehicle`).
     **kwargs
         Passed to :func:`critical_speed` (vmax_kmh, scan_step_kmh, tolerance_kmh).
     """
@@ -375,8 +380,12 @@ def critical_speed_map(base_params, x_name: str, x_values, y_name: str, y_values
         for y in (ys[0], ys[-1]):
             vals = {x_name: x, y_name: y}
             vals.pop("conicity", None)
-            with_values(base_params, vals)
-    tasks = [(base_params, joint_b, x_name, xs, y_name, y, conicity, kwargs) for y in ys]
+            corner = with_values(base_params, vals)
+            if joint_b == "locked" and locked_form != "levers":
+                from vehicle_fmu.topology import vehicle_topology
+
+                vehicle_topology(corner, locked_form)  # e.g. the thesis's Model I form needs k_bo = k_bi
+    tasks = [(base_params, (joint_b, locked_form), x_name, xs, y_name, y, conicity, kwargs) for y in ys]
     rows = []
     if workers <= 1:
         for i, t in enumerate(tasks):

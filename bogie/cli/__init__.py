@@ -36,6 +36,11 @@ def _vehicle_options(p, default_preset="model-1-set-2"):
                    help=f"parameter preset: {', '.join(PRESETS)} (default {default_preset})")
     g.add_argument("--locked", action="store_true",
                    help="lock joint B of every steering lever: the conventional form of Model I/II (Sec. 7.2)")
+    g.add_argument("--locked-form", choices=("levers", "thesis"), metavar="FORM",
+                   help="reading of the locked form (with --locked): levers = the explicit levers held, as the "
+                        "vehicle FMU's joint B does (default); thesis = the thesis's conventional vehicle, "
+                        "k_ppsi = b^2*k_w per wheelset and one k_spsi = k_ppsi/alpha per bogie (Sec. 7.2). "
+                        "They differ for Model I only (two carbody rods a bogie)")
     g.add_argument("--alpha", type=float, metavar="A",
                    help="yaw-stiffness ratio k_ppsi/k_spsi of the locked form, ke kept at the preset value "
                         "(Eq. 7-2b, 7-3b); Model I/II only")
@@ -57,7 +62,9 @@ def _build(args):
     params = vehicle_parameters(args.vehicle, overrides, alpha=args.alpha)
     if args.locked and not params.vehicle_type.startswith("model"):
         raise ParameterError(f"--locked applies to Model I/II presets (they have levers); {args.vehicle!r} has none")
-    return build_vehicle(params, "locked" if args.locked else "free")
+    if args.locked_form is not None and not args.locked:
+        raise ParameterError(f"--locked-form {args.locked_form} applies to the locked form: add --locked")
+    return build_vehicle(params, "locked" if args.locked else "free", args.locked_form or "levers")
 
 
 def _positive(name):
@@ -91,6 +98,8 @@ def _describe(model):
     form = ""
     if model.n_levers:
         form = ", joint B locked (conventional form)" if model.joint_b == "locked" else ", joint B free (perfect steering)"
+    elif model.locked_form == "thesis":
+        form = ", joint B locked (conventional form, the thesis's reading: one k_spsi a bogie)"
     return f"{p.vehicle_type}{form}"
 
 
@@ -112,6 +121,25 @@ def _fmt(v, spec="9.3f"):
 
 # ------------------------------------------------------------------ presets
 
+_LOCKED_FORM_NOTE = {"levers": "explicit levers held, as the FMU's joint B (default)",
+                     "thesis": "the thesis's conventional vehicle, --locked-form thesis"}
+
+
+def _locked_forms(params) -> dict:
+    """Both readings' locked-form yaw stiffnesses (Models I/II; empty for vehicles without levers)."""
+    from vehicle_fmu.assembly import LOCKED_FORMS, locked_yaw_stiffnesses
+
+    if not params.vehicle_type.startswith("model"):
+        return {}
+    out = {}
+    for form in LOCKED_FORMS:
+        try:
+            out[form] = locked_yaw_stiffnesses(params, form)
+        except ParameterError as exc:  # the thesis's reading needs k_bo = k_bi
+            out[form] = {"error": str(exc)}
+    return out
+
+
 def cmd_presets(args):
     if args.show:
         preset = get_preset(args.show)
@@ -121,13 +149,21 @@ def cmd_presets(args):
                         "parameters": {n: {"value": getattr(params, n), "unit": s.unit, "description": s.description,
                                            "source": parameter_source(args.show, n)}
                                        for n, s in PARAMETER_SPECS.items()},
-                        "effective_stiffnesses": effective_stiffnesses(params)})
+                        "effective_stiffnesses": effective_stiffnesses(params),
+                        "locked_forms": _locked_forms(params)})
             return
         print(f"{preset.name}: {preset.description} (type {preset.vehicle_type})")
         for n, s in PARAMETER_SPECS.items():
             print(f"  {n:17s} {getattr(params, n):14.6g} {s.unit:10s} {s.description}  [{parameter_source(args.show, n)}]")
         for k, v in effective_stiffnesses(params).items():
             print(f"  {k:17s} {v:14.6g} {'N/m':10s} derived: effective linkage stiffness (Eq. 3-1/3-4)")
+        for form, st in _locked_forms(params).items():
+            if "error" in st:
+                print(f"  locked form {form:6s}: {st['error']}")
+                continue
+            print(f"  locked form {form:6s}: k_ppsi {st['k_ppsi_outboard']:.6g} (outboard), {st['k_ppsi_inboard']:.6g} "
+                  f"(inboard) N*m/rad a wheelset, k_spsi {st['k_spsi']:.6g} N*m/rad a bogie, "
+                  f"k_ppsi/k_spsi = {st['alpha']:.6g}  [Sec. 7.2; {_LOCKED_FORM_NOTE[form]}]")
         return
     if args.json:
         _emit_json({"presets": [{"name": p.name, "vehicle_type": p.vehicle_type, "description": p.description}
@@ -250,7 +286,7 @@ def cmd_stability(args):
         xname, xs = _parse_axis(args.map[:4], "first")
         yname, ys = _parse_axis(args.map[4:], "second")
         cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
-                                  joint_b=model.joint_b, workers=args.workers, **kw)
+                                  joint_b=model.joint_b, locked_form=model.locked_form, workers=args.workers, **kw)
         if args.plot:
             from bogie.analysis.plots import plot_map
 
