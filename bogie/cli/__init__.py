@@ -43,7 +43,8 @@ def _vehicle_options(p, default_preset="model-1-set-2"):
                         "They differ for Model I only (two carbody rods a bogie)")
     g.add_argument("--alpha", type=float, metavar="A",
                    help="yaw-stiffness ratio k_ppsi/k_spsi of the locked form, ke kept at the preset value "
-                        "(Eq. 7-2b, 7-3b); Model I/II only")
+                        "(Eq. 7-2b, 7-3b; sets k_b = k_w/A, so Model I's locked levers, two carbody rods a bogie, "
+                        "give k_ppsi/k_spsi = A/2 and --locked-form thesis gives A); Model I/II only")
     g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter in SI units, e.g. --set k_py=10e6 (repeatable; "
                         "`bogie presets --show PRESET` lists names and units)")

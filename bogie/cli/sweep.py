@@ -37,8 +37,9 @@ study file format (TOML, or the same structure in JSON):
 names for [set] and [axes]:
   every vehicle parameter (`bogie presets --show PRESET`, SI units), the derived ke1, ke2, ke3,
   alpha, plus ke (= ke1 = ke2) and k_ppsi_locked (b^2 k_w of the locked form [N*m/rad]; with alpha
-  the secondary yaw stiffness is k_ppsi_locked/alpha, Eq. 7-2b/7-3b), preset and joint_b, and the
-  analysis inputs:
+  the secondary yaw stiffness is k_ppsi_locked/alpha, Eq. 7-2b/7-3b), preset and joint_b, the axis
+  locked_form = ["levers", "thesis"] (with joint_b = locked: the explicit levers, or the thesis's
+  reading with one k_spsi a bogie, Sec. 7.2), and the analysis inputs:
     critical-speed  conicity (default 0.2)
     ride            speed_kmh (200), conicity (0.1)      options: track, f_min, f_max, n_freq
     curving         radius [m] (200), conicity (0.3), cant_deficiency [rad] (0)

@@ -66,12 +66,15 @@ INPUTS = {
 CHOICES = {
     "preset": "vehicle parameter preset",
     "joint_b": "joint B of every steering lever: free (perfect steering) or locked (conventional form)",
+    "locked_form": "reading of the locked form (axis only, with joint_b = locked): levers (the explicit levers "
+                   "held, as the FMU; default) or thesis (one k_spsi = k_ppsi/alpha a bogie, Sec. 7.2)",
 }
 # Vehicle quantities the sweep adds on top of vehicle_fmu.parameters.DERIVED_PARAMETERS
 SWEEP_DERIVED = {
     "ke": "ke1 = ke2 = ke [N/m] (Models I/II)",
     "k_ppsi_locked": "primary yaw stiffness of the locked (conventional) form, b^2*k_w [N*m/rad] (Sec. 7.2); "
-                     "with alpha the secondary one is k_ppsi_locked/alpha (Eq. 7-2b, 7-3b); Models I/II",
+                     "with alpha the secondary one is k_ppsi_locked/alpha (Eq. 7-2b, 7-3b; a bogie in the thesis's "
+                     "reading, twice that for Model I's locked levers); Models I/II",
 }
 
 
@@ -435,6 +438,12 @@ def _check_value(name, value, ctx, problems, where, base_dir):
         if value not in ("free", "locked"):
             problems.append(f"{where}: joint_b must be 'free' or 'locked', got {value!r}")
         return value
+    if name == "locked_form":
+        from vehicle_fmu.topology import LOCKED_FORMS
+
+        if value not in LOCKED_FORMS:
+            problems.append(f"{where}: locked_form must be one of {', '.join(LOCKED_FORMS)}, got {value!r}")
+        return value
     if name == "controller":
         from bogie.cosim.scenarios import CONTROLLER_FMUS
 
@@ -575,8 +584,8 @@ def _validate(data, base_dir=None):
         if nm in vehicle or nm in inputs:
             return True
         if nm in CHOICES:
-            if nm == "joint_b" and analysis is not None and not analysis.joint_b:
-                problems.append(f"{where}: joint_b does not apply to analysis {aname}")
+            if nm in ("joint_b", "locked_form") and analysis is not None and not analysis.joint_b:
+                problems.append(f"{where}: {nm} does not apply to analysis {aname}")
                 return False
             return True
         if nm in INPUTS or nm in ("speed", "speed_ms"):
@@ -593,6 +602,9 @@ def _validate(data, base_dir=None):
         problems.append(f"set must be a table of NAME = VALUE, got {set_table!r}")
         set_table = {}
     for nm, v in set_table.items():
+        if nm == "locked_form":
+            problems.append("set: locked_form is an axis only: give it in [axes], e.g. locked_form = [\"thesis\"]")
+            continue
         if nm in CHOICES:
             problems.append(f"set: give {nm} as the top-level key {nm} = ..., not in [set]")
             continue
@@ -647,6 +659,8 @@ def _validate(data, base_dir=None):
     joint_vals = next((list(a.values) for a in axes if a.name == "joint_b"), [joint_b])
     if "locked" in joint_vals and any(not t.startswith("model") for t in types):
         problems.append("joint_b = locked applies to Model I/II presets (they have levers)")
+    if any(a.name == "locked_form" for a in axes) and "locked" not in joint_vals:
+        problems.append("axis locked_form needs joint_b = locked (or a joint_b axis with locked)")
     options = _options(analysis, data.get("options", {}) if isinstance(data.get("options", {}), dict) else None,
                        problems)
     if not isinstance(data.get("options", {}), dict):
@@ -862,17 +876,17 @@ def _split(inputs):
     return inputs["preset"], inputs.get("joint_b"), veh, rest
 
 
-def _model(preset, joint_b, veh):
+def _model(preset, joint_b, veh, locked_form="levers"):
     from vehicle_fmu.assembly import build_vehicle
 
-    return build_vehicle(_vehicle_params(preset, veh), joint_b)
+    return build_vehicle(_vehicle_params(preset, veh), joint_b, locked_form)
 
 
 def _run_critical_speed(spec, inputs, opts, bundle):
     from bogie.analysis.stability import critical_speed
 
     preset, joint_b, veh, inp = _split(inputs)
-    model = _model(preset, joint_b, veh)
+    model = _model(preset, joint_b, veh, inputs.get("locked_form", "levers"))
     r = critical_speed(model, float(inp["conicity"]), vmax_kmh=opts["vmax_kmh"], scan_step_kmh=opts["scan_step_kmh"],
                        tolerance_kmh=opts["tolerance_kmh"], classify=bool(opts["classify"]))
     out = {"critical_speed_kmh": r.critical_speed_kmh, "stable": r.critical_speed_kmh is None}
@@ -887,7 +901,7 @@ def _run_ride(spec, inputs, opts, bundle):
     from bogie.analysis.ride import ride_response
 
     preset, joint_b, veh, inp = _split(inputs)
-    model = _model(preset, joint_b, veh)
+    model = _model(preset, joint_b, veh, inputs.get("locked_form", "levers"))
     r = ride_response(model, float(inp["speed_kmh"]), float(inp["conicity"]), track=opts["track"],
                       f_min=opts["f_min"], f_max=opts["f_max"], n_freq=int(opts["n_freq"]))
     out = {f"weighted_rms_{p}_mg": float(r.weighted_rms_mg[p]) for p in _POINTS}
@@ -900,7 +914,7 @@ def _run_curving(spec, inputs, opts, bundle):
     from bogie.analysis.curving import necessary_conicity, steady_curving
 
     preset, joint_b, veh, inp = _split(inputs)
-    model = _model(preset, joint_b, veh)
+    model = _model(preset, joint_b, veh, inputs.get("locked_form", "levers"))
     r = steady_curving(model, float(inp["radius"]), float(inp["conicity"]), float(inp["cant_deficiency"]))
     y, psi = r.lateral_displacement_mm, r.attack_angle_mrad
     out = {f"lateral_displacement_w{i + 1}_mm": float(y[i]) for i in range(4)}
