@@ -94,6 +94,14 @@ def test_model_i_thesis_reading_secondary_yaw_is_k_ppsi_over_alpha(alpha):
     assert E[I["psi_b"], I["psi_b"]] == pytest.approx(2 * th["k_spsi"], rel=1e-15)
 
 
+@pytest.mark.parametrize("preset", ["model-1-set-2", "model-2-set-2"])
+def test_thesis_reading_is_a_conventional_vehicle(preset):
+    # Li, thesis, Eq. (2-25): the degeneracy P of E is 2 for a conventional vehicle (4 for Models I/II free)
+    from vehicle_fmu.assembly import nullity
+
+    assert nullity(build_vehicle(vehicle_parameters(preset), "locked", "thesis").E) == 2
+
+
 def test_thesis_reading_of_model_i_needs_one_carbody_spring():
     # Sec. 7.2 defines one k_b (k_bo = k_bi); two different ones are refused, naming them.
     p = vehicle_parameters("model-1-set-2", {"k_bo": 3e6})
