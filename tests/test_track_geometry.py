@@ -342,3 +342,21 @@ def test_linearised_offsets_are_the_linear_model_geometry():
     dpsi, dy = linearised_frame_offsets(route, 45.0, np.array([10.0]))
     assert dpsi[0] == pytest.approx(5.0 / R, rel=1e-12)
     assert dy[0] == pytest.approx(5.0 ** 2 / (2 * R), rel=1e-6)
+
+
+def test_frame_table_interpolates_the_heading_and_integrates_it():
+    # Issue 7: FrameTable on scipy's CubicHermiteSpline. A cubic Hermite interpolant takes the tabulated heading
+    # and curvature at the nodes (to rounding, 1e-15 rad and 1e-15 1/m), and across the straight/curve joint of a
+    # route with a curvature jump its integral is exact where the heading is linear: over the uniform curve the
+    # offsets of a body 10 m ahead are x/R and x^2/2R (Li, thesis, Sec. 2.1) to 1e-12 relative.
+    from track_fmu.geometry import Curve, FrameTable, Route, Straight
+
+    R = 200.0
+    route = Route([Straight(50.0), Curve(400.0, R)])
+    table = FrameTable(route, 0.0, 450.0, 0.05)
+    nodes = table.s[::97]
+    assert np.abs(table.heading(nodes) - route.heading(nodes)).max() <= 1e-15
+    assert np.abs(table.curvature(nodes[nodes > 50.1]) - 1.0 / R).max() <= 1e-15
+    dpsi, dy = table.offsets(300.0, np.array([10.0, -10.0]))
+    assert dpsi == pytest.approx([10.0 / R, -10.0 / R], rel=1e-12)
+    assert dy == pytest.approx([100.0 / (2 * R), 100.0 / (2 * R)], rel=1e-12)

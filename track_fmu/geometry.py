@@ -1118,12 +1118,14 @@ class FrameTable:
 
     The heading theta(s) and curvature kappa(s) = theta'(s) are tabulated on
     s_min + k*step; between the nodes theta is the cubic Hermite interpolant
-    with those slopes, its integral Theta(s) is integrated exactly, and the
-    curvature returned is that interpolant's derivative, so offsets and rates
-    are mutually consistent. On a uniform curve (theta linear) everything is
-    exact; elsewhere the error is of order step^4 times the third derivative of
-    the curvature in the heading; at a curvature jump (a curve without
-    transition) the curvature is smoothed over one step.
+    with those slopes (:class:`scipy.interpolate.CubicHermiteSpline`), its
+    integral Theta(s) is that spline's antiderivative, and the curvature
+    returned is its derivative, so offsets and rates are mutually consistent.
+    On a uniform curve (theta linear) everything is exact; elsewhere the error
+    is of order step^4 times the third derivative of the curvature in the
+    heading; at a curvature jump (a curve without transition) the curvature is
+    smoothed over one step. Outside [s_min, s_max] the end pieces are
+    extrapolated.
 
     Parameters
     ----------
@@ -1135,6 +1137,8 @@ class FrameTable:
     """
 
     def __init__(self, route, s_min: float, s_max: float, step: float = 0.05):
+        from scipy.interpolate import CubicHermiteSpline
+
         problems = []
         if not (np.isfinite(s_min) and np.isfinite(s_max) and s_max > s_min):
             problems.append(f"frame table range must satisfy s_min < s_max, got {s_min!r}, {s_max!r}")
@@ -1144,43 +1148,31 @@ class FrameTable:
             raise RouteError(problems)
         n = int(np.ceil((s_max - s_min) / step)) + 1
         self.route = route
-        self.s0 = float(s_min)
-        self.h = float(step)
-        self.s = self.s0 + self.h * np.arange(n)
+        self.s = float(s_min) + float(step) * np.arange(n)
         self.theta = _as_array(route.heading(self.s))
         self.kappa = _as_array(route.curvature(self.s))
-        h = self.h
-        seg = h * (0.5 * (self.theta[:-1] + self.theta[1:]) + h * (self.kappa[:-1] - self.kappa[1:]) / 12.0)
-        self.Theta = np.concatenate(([0.0], np.cumsum(seg)))
-
-    def _locate(self, s):
-        u = (np.asarray(s, float) - self.s0) / self.h
-        k = np.clip(np.floor(u).astype(int), 0, len(self.s) - 2)
-        return k, u - k
+        self._heading = CubicHermiteSpline(self.s, self.theta, self.kappa)
+        self._curvature = self._heading.derivative()
+        # the antiderivative with its constants (the integral up to each node) summed from the pieces' own
+        # integrals in one cumulative sum: scipy's chained continuity fix loses ~1e-11 of the local offsets
+        # x^2/2R, which are differences of this integral (tests/test_track_fmu.py holds them to 1e-12)
+        self._heading_integral = integral = self._heading.antiderivative()
+        widths = np.diff(self.s)
+        piece = (self._heading.c * widths ** np.array([[4.0], [3.0], [2.0], [1.0]])
+                 / np.array([[4.0], [3.0], [2.0], [1.0]])).sum(axis=0)
+        integral.c[-1] = np.concatenate(([0.0], np.cumsum(piece[:-1])))
 
     def heading(self, s):
         """Heading [rad] (cubic Hermite interpolant)."""
-        k, t = self._locate(s)
-        h, th, ka = self.h, self.theta, self.kappa
-        t2, t3 = t * t, t * t * t
-        return ((2 * t3 - 3 * t2 + 1) * th[k] + (t3 - 2 * t2 + t) * h * ka[k]
-                + (-2 * t3 + 3 * t2) * th[k + 1] + (t3 - t2) * h * ka[k + 1])
+        return self._heading(s)
 
     def heading_integral(self, s):
         """Integral of the interpolated heading from s_min [m*rad]."""
-        k, t = self._locate(s)
-        h, th, ka = self.h, self.theta, self.kappa
-        t2, t3, t4 = t * t, t ** 3, t ** 4
-        return self.Theta[k] + h * ((t4 / 2 - t3 + t) * th[k] + (t4 / 4 - 2 * t3 / 3 + t2 / 2) * h * ka[k]
-                                    + (-t4 / 2 + t3) * th[k + 1] + (t4 / 4 - t3 / 3) * h * ka[k + 1])
+        return self._heading_integral(s)
 
     def curvature(self, s):
         """Curvature [1/m]: the derivative of :meth:`heading`."""
-        k, t = self._locate(s)
-        th, ka = self.theta, self.kappa
-        t2 = t * t
-        return ((6 * t2 - 6 * t) * (th[k] - th[k + 1]) / self.h + (3 * t2 - 4 * t + 1) * ka[k]
-                + (3 * t2 - 2 * t) * ka[k + 1])
+        return self._curvature(s)
 
     def offsets(self, s_ref: float, x):
         """(dpsi [rad], dy [m]) of bodies at offsets x [m] from s_ref, as :func:`linearised_frame_offsets`."""
