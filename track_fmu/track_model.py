@@ -3,6 +3,40 @@
 Pure numpy/scipy (no pythonfmu): the physics of the track FMU (track_fmu/track_slave.py), also used
 directly by the monolithic reference simulation. Everything route-dependent the vehicle needs comes
 from here; the vehicle knows no route.
+
+The track is a pure function of time: the carbody centre runs at a constant
+speed, ``s(t) = start_distance + speed * t`` (computed from t at every
+communication point, never accumulated), and every output of the
+:data:`bogie_core.contracts.TRACK` contract is evaluated at the bodies' own track
+positions relative to the carbody:
+
+====================  ==========================================
+body                  longitudinal offset x from the carbody [m]
+====================  ==========================================
+w1 / w2 (leading)     +l0 + a / +l0 - a
+w3 / w4 (trailing)    -l0 + a / -l0 - a
+TL / TR (bogies)      +l0 / -l0
+====================  ==========================================
+
+Geometry (Li, thesis, §2.1): the local-frame offsets are the small-angle
+(linear-model) ones of :func:`track_fmu.geometry.linearised_frame_offsets`,
+
+- ``frame_yaw = theta(s + x) - theta(s)``  (x/R on a curve),
+- ``frame_lateral = int_s^{s+x} (theta(u) - theta(s)) du``  (x^2/(2R) on a curve),
+
+and their rates at ds/dt = v are the exact time derivatives of those forms
+(Leibniz rule, theta' = kappa):
+
+- ``frame_yaw_rate = v (kappa(s + x) - kappa(s))``,
+- ``frame_lateral_rate = v (theta(s + x) - theta(s) - x kappa(s)) = v (frame_yaw - x kappa(s))``.
+
+The irregularities are sampled at each wheelset's own distance ``s + x_w``, so
+wheelset 4 sees what wheelset 1 saw ``2 (l0 + a) / v`` earlier.  They are
+tabulated (``IrregularityField.with_grid``) in fixed chunks of
+:data:`CHUNK_LENGTH` metres on one global 0.05 m grid, so a value depends on
+the distance alone: whether the chunks were built eagerly at initialisation
+(stop time known from ``fmi2SetupExperiment``) or lazily when first reached
+(stop time not given) makes no difference to the results.
 """
 from __future__ import annotations
 
@@ -24,8 +58,8 @@ FRAME_TABLE_STEP = 0.05  # [m] spacing of the tabulated local-frame geometry (Fr
 #: Irregularity components per channel (IrregularityField.from_source default).
 N_COMPONENTS = 2000
 
-_PARAMETERS = tuple(v.name for v in TRACK if v.causality == "parameter")
-_OUTPUTS = tuple(v.name for v in TRACK if v.causality == "output")
+PARAMETER_NAMES = tuple(v.name for v in TRACK if v.causality == "parameter")
+OUTPUT_NAMES = tuple(v.name for v in TRACK if v.causality == "output")
 
 
 def body_offsets(l0: float, a: float) -> dict:

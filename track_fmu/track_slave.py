@@ -1,184 +1,58 @@
-"""The track FMU: ``BogieTrack`` (pythonfmu 0.7.0 co-simulation slave).
+"""FMU ``BogieTrack``: the TRACK contract over :class:`track_fmu.track_model.TrackModel` (physics there).
 
-The track is a pure function of time: the carbody centre runs at a constant
-speed, ``s(t) = start_distance + speed * t`` (computed from t at every
-communication point, never accumulated), and every output of the
-:data:`bogie_core.contracts.TRACK` contract is evaluated at the bodies' own track
-positions relative to the carbody:
-
-====================  ==========================================
-body                  longitudinal offset x from the carbody [m]
-====================  ==========================================
-w1 / w2 (leading)     +l0 + a / +l0 - a
-w3 / w4 (trailing)    -l0 + a / -l0 - a
-TL / TR (bogies)      +l0 / -l0
-====================  ==========================================
-
-Geometry (Li, thesis, §2.1): the local-frame offsets are the small-angle
-(linear-model) ones of :func:`track_fmu.geometry.linearised_frame_offsets`,
-
-- ``frame_yaw = theta(s + x) - theta(s)``  (x/R on a curve),
-- ``frame_lateral = int_s^{s+x} (theta(u) - theta(s)) du``  (x^2/(2R) on a curve),
-
-and their rates at ds/dt = v are the exact time derivatives of those forms
-(Leibniz rule, theta' = kappa):
-
-- ``frame_yaw_rate = v (kappa(s + x) - kappa(s))``,
-- ``frame_lateral_rate = v (theta(s + x) - theta(s) - x kappa(s)) = v (frame_yaw - x kappa(s))``.
-
-The irregularities are sampled at each wheelset's own distance ``s + x_w``, so
-wheelset 4 sees what wheelset 1 saw ``2 (l0 + a) / v`` earlier.  They are
-tabulated (``IrregularityField.with_grid``) in fixed chunks of
-:data:`CHUNK_LENGTH` metres on one global 0.05 m grid, so a value depends on
-the distance alone: whether the chunks were built eagerly at initialisation
-(stop time known from ``fmi2SetupExperiment``) or lazily when first reached
-(stop time not given) makes no difference to the results.
-
-Error handling (pythonfmu 0.7.0): an exception escaping a callback is
-fmi2Fatal and leaves the host unstable, and ``exit_initialization_mode``'s
-return value is ignored by the C++ wrapper (it always reports fmi2OK unless
-Python raises). So bad parameters never raise: initialisation logs one error
-naming every culprit, sets every output to NaN (visible to masters such as
-Ecos that ignore fmi2Discard) and every later ``do_step`` returns False
-(fmi2Discard) with the reason logged.
+Bad parameters never raise (an exception escaping a callback is fmi2Fatal): initialisation logs one error
+naming every culprit, every output is NaN and every later ``do_step`` returns False (the kit's failure latch).
 """
-from __future__ import annotations
-
-import math
-
 import numpy as np
-from pythonfmu import Fmi2Slave
 
 from bogie_core.contracts import TRACK
-from bogie_core.slave_kit import (
-    ContractValues,
-    guard_library_exit,
-    keep_script_namespace_alive,
-    log_error,
-    log_info,
-    register_contract,
-)
-
-keep_script_namespace_alive(globals())  # pythonfmu 0.7.0 re-executes this script on every instantiation
-from bogie_core.errors import ParameterError
-from track_fmu.track_model import _OUTPUTS, _PARAMETERS, TrackModel  # noqa: F401
+from bogie_core.slave_kit import ContractSlave
+from track_fmu.track_model import OUTPUT_NAMES, TrackModel
 
 
-class BogieTrack(Fmi2Slave):
+class BogieTrack(ContractSlave):
     """Track FMU: geometry, local frames and irregularities along a route at constant speed."""
 
-    author = "perfect-steering-bogie"
     description = ("Track of the perfect-steering bogie vehicle (Li, thesis): curvature, cant, local track "
                    "frames of the wheelsets and bogies relative to the carbody and track irregularities, "
                    "as functions of time at constant speed")
+    interface = TRACK
+    state_format = "track_fmu-state-1"
+    BATCH = 2000  # steps tabulated at once on the communication grid
 
     def __init__(self, **kwargs):
-        # cheap: runs at build time and on every fmi2Instantiate / fmi2Reset
-        super().__init__(**kwargs)
-        guard_library_exit(self)  # pythonfmu 0.7.0 exit crash (slave_support)
-        self._store = ContractValues(TRACK)
-        register_contract(self, TRACK, self._store)
-        self._model = None
-        self._error = None
-        self._start_time = 0.0
-        self._stop_time = None
-        self._time = 0.0
+        super().__init__(**kwargs)  # cheap: runs at build time and on every fmi2Instantiate / fmi2Reset
+        self.outputs = self.slot(OUTPUT_NAMES)
+        self.model, self.time, self.batch = None, 0.0, None
 
-    # --------------------------------------------------------------------- FMI callbacks
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._start_time = float(start_time)
-        self._stop_time = None if stop_time is None else float(stop_time)
-        self._time = self._start_time
-
-    def exit_initialization_mode(self):
-        # the return value is ignored by pythonfmu 0.7.0 (always fmi2OK unless Python raises, which
-        # is fmi2Fatal): report failures through the log, NaN outputs and a refused do_step instead
-        try:
-            self._initialise(self._parameter_values(), self._start_time, self._stop_time)
-        except Exception as exc:  # never let an exception escape (fmi2Fatal)
-            self._fail(f"initialisation failed: {exc!r}")
-
-    def do_step(self, current_time, step_size):
-        if self._model is None:
-            log_error(self, f"{self.instance_name}: do_step at t={current_time!r} refused: "
-                            f"{self._error or 'not initialised'}")
-            return False
-        try:
-            self._publish_step(current_time, step_size)
-            return True
-        except Exception as exc:
-            log_error(self, f"{self.instance_name}: do_step at t={current_time!r} failed: {exc!r}")
-            return False
-
-    # ------------------------------------------------------------------------ state hooks
-    def _get_fmu_state(self):
-        return {"time": float(self._time), "start_time": float(self._start_time),
-                "stop_time": self._stop_time, "parameters": self._parameter_values(),
-                "initialised": self._model is not None, "error": self._error}
-
-    def _set_fmu_state(self, state):
-        try:
-            params = dict(state["parameters"])
-            start, stop = float(state["start_time"]), state["stop_time"]
-            self._start_time, self._stop_time = start, (None if stop is None else float(stop))
-            for name in _PARAMETERS:
-                if name in params:
-                    self._store.values[name] = params[name]
-            if not state["initialised"]:   # a state saved after a failed initialisation
-                self._model, self._error = None, state["error"]
-                self._time = float(state["time"])
-                for name in _OUTPUTS:
-                    self._store.values[name] = math.nan
-                return
-            if self._model is None or self._model.params != self._parameter_values():
-                self._initialise(self._parameter_values(), start, self._stop_time)
-            if self._model is not None:
-                self._publish(float(state["time"]))
-        except Exception as exc:
-            self._fail(f"restoring the FMU state failed: {exc!r}")
-
-    # ---------------------------------------------------------------------------- helpers
-    def _parameter_values(self) -> dict:
-        return {name: self._store.values[name] for name in _PARAMETERS}
-
-    def _initialise(self, params, start_time, stop_time):
-        if self._store.rejected:
-            self._fail("bad parameters: " + "; ".join(self._store.rejected))
-            return
-        try:
-            model = TrackModel(params, start_time, stop_time)
-        except ParameterError as exc:
-            self._fail("bad parameters: " + "; ".join(exc.problems))
-            return
-        self._model, self._error = model, None
-        self._publish(start_time)
-        log_info(self, f"{self.instance_name}: {model.describe()}")
-
-    _BATCH = 2000  # steps tabulated at once on the communication grid
+    def setup(self):
+        self.model, self.batch = TrackModel(self.parameters(), self.start_time, self.stop_time), None
+        self._publish(self.start_time)
+        self.log_info(f"{self.instance_name}: {self.model.describe()}")
 
     def _publish(self, t):
-        self._store.values.update(self._model.outputs(t))
-        self._time = t
+        out = self.model.outputs(t)
+        self.outputs.write(self.values, [out[n] for n in OUTPUT_NAMES])
+        self.time = t
 
-    def _publish_step(self, current_time, step_size):
-        """Outputs at the end of the step, on the grid t = start + k*h (never current_time + h summed).
+    def step(self, current_time, step_size):
+        """Outputs at the end of the step on the grid t = start + k*h, computed BATCH steps at a time: a value
+        depends on its grid time only, so a restored state reproduces the run bit for bit."""
+        k = round((current_time - self.start_time) / step_size) + 1
+        b = self.batch
+        if b is None or abs(b["h"] - step_size) > 1e-9 * step_size or not b["k0"] <= k < b["k0"] + self.BATCH:
+            batch = self.model.outputs_batch(self.start_time + (k + np.arange(self.BATCH)) * step_size)
+            b = self.batch = {"h": step_size, "k0": k, "rows": np.column_stack([batch[n] for n in OUTPUT_NAMES])}
+        self.outputs.write(self.values, b["rows"][k - b["k0"]].tolist())
+        self.time = self.start_time + k * b["h"]
 
-        The outputs are computed in batches of _BATCH steps of the same size; a value depends only on its
-        grid time, so a restored state reproduces the run bit for bit.
-        """
-        k = round((current_time - self._start_time) / step_size) + 1
-        cache = getattr(self, "_cache", None)
-        if cache is None or cache["h"] != step_size or not (cache["k0"] <= k < cache["k0"] + cache["n"]):
-            ks = k + np.arange(self._BATCH)
-            batch = self._model.outputs_batch(self._start_time + ks * step_size)
-            cache = self._cache = {"h": step_size, "k0": k, "n": self._BATCH, "names": list(batch),
-                                   "rows": np.column_stack(list(batch.values()))}
-        self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
-        self._time = self._start_time + k * step_size
+    def physics_state(self):
+        return {"time": self.time}
 
-    def _fail(self, message):
-        self._model = None
-        self._error = message
-        for name in _OUTPUTS:
-            self._store.values[name] = math.nan
-        log_error(self, f"{self.instance_name}: {message}")
+    def restore_physics_state(self, state):
+        if self.failure is not None:  # saved after a failed initialisation: outputs NaN, steps refused
+            self.model = None
+            return
+        if self.model is None or self.model.params != self.parameters():
+            self.setup()
+        self._publish(float(state["time"]))

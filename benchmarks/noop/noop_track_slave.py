@@ -1,25 +1,8 @@
-"""No-op FMU with the TRACK interface: same variables, do_step does nothing (benchmark baseline)."""
-from pythonfmu import Fmi2Slave
-
+"""No-op FMU with the TRACK interface: the same variables and slave kit, a step that does nothing (baseline)."""
 from bogie_core.contracts import TRACK
-from bogie_core.slave_kit import (
-    ContractValues,
-    guard_library_exit,
-    keep_script_namespace_alive,
-    register_contract,
-)
-
-keep_script_namespace_alive(globals())
+from bogie_core.slave_kit import ContractSlave
 
 
-class NoopTrack(Fmi2Slave):
+class NoopTrack(ContractSlave):
     description = "no-op baseline with the TRACK interface of the perfect-steering bogie project"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        guard_library_exit(self)
-        self.store = ContractValues(TRACK)
-        register_contract(self, TRACK, self.store)
-
-    def do_step(self, current_time, step_size):
-        return True
+    interface = TRACK
