@@ -5,8 +5,9 @@ Run:  python benchmarks/bench_cosimulation.py [--stop-time T] [--step-size H]
 Both runs use the same master loop (Jacobi, connected signals exchanged every
 step through preallocated ctypes arrays, CSV rows every 10 ms), the same
 connections and the same number of steps, measured side by side in one run.
-The no-op FMUs register exactly the contracts' variables and do nothing in
-do_step, so the ratio is the cost of the physics over the FMI plumbing.
+The no-op FMUs are built on the same slave kit (bogie_core.slave_kit) with
+exactly the contracts' variables and a step that does nothing, so the ratio is
+the cost of the physics over the FMI plumbing.
 
 Targets (issue 3): >= 50x real time at a 1 ms step, and <= 1.5x the no-op wall time.
 """
@@ -24,8 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from bogie.cosim.build import build_fmus  # noqa: E402
-from bogie.cosim.master import Master  # noqa: E402
-from bogie.cosim.scenarios import default_scenario  # noqa: E402
+from bogie.cosim.scenarios import default_scenario, run_system  # noqa: E402
 
 NOOP = {"vehicle": "NoopVehicle", "track": "NoopTrack", "controller": "NoopController"}
 
@@ -43,7 +43,7 @@ def build_noop(dest: Path) -> dict:
 
 def timed_run(system, out_dir):
     t0 = time.perf_counter()
-    res = Master(system, out_dir, output_interval=0.01, progress=False).run()
+    res = run_system(system, out_dir, output_interval=0.01, progress=False)
     return time.perf_counter() - t0, res.summary
 
 

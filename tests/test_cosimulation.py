@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from bogie.analysis.curving import steady_curving
-from bogie.cosim.master import Master, check_system
+from bogie.cosim.master import check_system
 from bogie.cosim.plots import read_results
 from bogie.cosim.scenarios import (
     CONTROLLER_FMUS,
     default_scenario,
+    run_system,
     standard_system,
     with_controller,
 )
@@ -32,7 +33,7 @@ G = 9.81
 
 
 def run(system, out, **kw):
-    return Master(system, out, progress=False, **kw).run()
+    return run_system(system, out, progress=False, **kw)
 
 
 # ------------------------------------------------------------------------------------ the FMUs
@@ -384,3 +385,29 @@ def test_input_range_check_names_every_culprit():
     assert len(problems) == 4
     for culprit in ("curvature_w[2]", "alignment[0]", "jointB_command_L2", "restoring_force_L3"):
         assert culprit in text
+
+
+def test_contracts_are_checked_by_interface_whatever_the_name(fmu_dir, built_fmus):
+    # Issue 7: the contract check was keyed by instance name (INTERFACES.get(comp.name)), so a controller
+    # instance named otherwise was never checked. Declared interface: a track FMU in a controller named "brain"
+    # has every controller variable missing; undeclared: the curve-detection FMU under any name is matched to
+    # the controller interface and passes.
+    from bogie.cosim.system import component_interfaces
+
+    base = default_scenario(fmu_dir, stop_time=1.0)
+
+    def renamed(system, fmu, interface):
+        comps = tuple(replace(c, name="brain", fmu_path=str(fmu), interface=interface) if c.name == "controller"
+                      else c for c in system.components)
+        conns = [tuple("brain" if x == "controller" else x for x in (c.start_component, c.start_variable,
+                                                                      c.end_component, c.end_variable))
+                 for c in system.connections]
+        return replace(system, components=comps, connections=conns)
+
+    wrong = renamed(base, built_fmus["BogieTrack"], "controller")
+    problems = check_system(wrong)
+    missing = [p for p in problems if "of the controller interface" in p]
+    assert len(missing) == 27 and all(p.startswith("component 'brain'") for p in missing)
+    right = renamed(base, built_fmus["ControllerCurveDetection"], None)
+    assert component_interfaces(right)["brain"] == "controller"
+    assert check_system(right) == []

@@ -390,3 +390,57 @@ def test_ecos_runner_rejects_bad_arguments_before_starting(tmp_path):
         run_ssp_in_ecos(tmp_path / "x.ssp", -0.01, 2.5, ["trackA.distance", "ok::x"])
     msg = str(err.value)
     assert "step_size" in msg and "n_steps" in msg and "trackA.distance" in msg and "ok::x" not in msg
+
+
+# ============================================================================ SSP 1.0 schema
+@pytest.mark.fmi
+def test_written_ssd_is_valid_against_the_ssp_schema(fmus, tmp_path):
+    # Issue 7: the SSD is built with xml.etree and valid against the SSP 1.0 schema fmpy ships
+    # (fmpy/ssp/schema/SystemStructureDescription.xsd); a declared interface travels as a component annotation
+    # and is read back. The schema does reject a misplaced element, so the check can fail.
+    import fmpy.ssp
+    from lxml import etree
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"))
+    system = demo_system(fmus)
+    system = replace(system, components=tuple(replace(c, interface="track") if c.name == "trackA" else c
+                                              for c in system.components))
+    ssp = write_ssp(system, tmp_path / "demo.ssp")
+    with zipfile.ZipFile(ssp) as z:
+        doc = etree.fromstring(z.read(SSD_FILE))
+    assert schema.validate(doc), schema.error_log
+    assert read_ssp(ssp, tmp_path / "x").component("trackA").interface == "track"
+    misplaced = doc.find(f"{{{SSD_NS}}}DefaultExperiment")
+    doc.remove(misplaced)
+    doc.insert(0, misplaced)
+    assert not schema.validate(doc)
+
+
+@pytest.mark.fmi
+def test_read_ssp_refuses_hostile_files(good_ssp, tmp_path, monkeypatch):
+    # An SSP comes from elsewhere: no entity is expanded (billion laughs) or loaded (an external entity naming a
+    # local file), a source outside the archive is refused, and an oversized SSD is not inflated.
+    import bogie.cosim.ssp as ssp
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text("do not read")
+    laughs = ('<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;">'
+              '<!ENTITY lol3 "&lol2;&lol2;&lol2;&lol2;">]>\n')
+    xxe = f'<?xml version="1.0"?>\n<!DOCTYPE x [<!ENTITY leak SYSTEM "file://{secret}">]>\n'
+    for prolog, marker in ((laughs, "&lol3;"), (xxe, "&leak;")):
+        def edit(t, prolog=prolog, marker=marker):
+            body = t.split("?>", 1)[1]
+            return prolog + body.replace('name="Small"', f'name="Small{marker}"', 1)
+
+        with pytest.raises(SystemDescriptionError, match="document type declaration") as err:
+            read_ssp(rezip(good_ssp, tmp_path / "hostile.ssp", edit_ssd=edit), tmp_path / "x")
+        assert "do not read" not in str(err.value)
+    outside = rezip(good_ssp, tmp_path / "outside.ssp",
+                    edit_ssd=lambda t: t.replace('source="resources/SspProbe.fmu"', 'source="../SspProbe.fmu"'))
+    with pytest.raises(SystemDescriptionError, match=r"source '\.\./SspProbe\.fmu' must be a relative path"):
+        read_ssp(outside, tmp_path / "x")
+    assert not (tmp_path / "SspProbe.fmu").exists()
+    monkeypatch.setattr(ssp, "MAX_XML_BYTES", 1000)
+    with pytest.raises(SystemDescriptionError, match="more than the 1000 allowed"):
+        read_ssp(good_ssp, tmp_path / "x")
+    assert not list((tmp_path / "x").rglob("*.fmu"))

@@ -16,6 +16,7 @@ extent L of Li, thesis, Eq. (2-6), not the arc length.
 
 from __future__ import annotations
 
+import json
 from typing import Callable, Dict
 
 from .geometry import (
@@ -29,7 +30,7 @@ from .geometry import (
     route_problems,
 )
 
-__all__ = ["ROUTES", "get_route", "route_from_dict", "route_to_dict",
+__all__ = ["ROUTES", "get_route", "parse_route", "route_from_dict", "route_to_dict",
            "default_route", "thesis_transition_route", "reverse_curves_route",
            "SECTION_SCHEMA"]
 
@@ -207,3 +208,27 @@ def route_to_dict(route: Route) -> dict:
         (lengths [m], radii [m], cant [rad]).
     """
     return {"sections": [sec.to_dict() for sec in route.sections]}
+
+
+def parse_route(spec) -> Route:
+    """Route from a name of :data:`ROUTES` or a JSON ``{"sections": [...]}`` text (the track FMU's ``route``).
+
+    Raises
+    ------
+    RouteError
+        Naming every problem: not a string, invalid JSON (with its position), bad sections, unknown name.
+    """
+    if not isinstance(spec, str):
+        raise RouteError(f"must be a string, got {spec!r}")
+    text = spec.strip()
+    if text.startswith("{") or text.startswith("["):
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            short = text if len(text) <= 80 else text[:80] + "..."
+            raise RouteError(f"invalid JSON ({exc.msg} at line {exc.lineno} column {exc.colno}): {short}") from None
+        return route_from_dict(d)
+    if text in ROUTES:
+        return get_route(text)
+    raise RouteError(f"unknown route {spec!r}; known routes: {', '.join(sorted(ROUTES))}, or a JSON route "
+                     "{\"sections\": [...]}")

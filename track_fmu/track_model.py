@@ -40,7 +40,6 @@ the distance alone: whether the chunks were built eagerly at initialisation
 """
 from __future__ import annotations
 
-import json
 import math
 
 from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK
@@ -68,7 +67,7 @@ def body_offsets(l0: float, a: float) -> dict:
 
 
 def parse_route(spec):
-    """Route from a name of :data:`track_fmu.routes.ROUTES` or a JSON ``{"sections": [...]}`` text.
+    """Route from the ``route`` parameter (:func:`track_fmu.routes.parse_route`).
 
     Raises
     ------
@@ -76,25 +75,12 @@ def parse_route(spec):
         Naming the ``route`` parameter and every problem found.
     """
     from track_fmu.geometry import RouteError
-    from track_fmu.routes import ROUTES, get_route, route_from_dict
+    from track_fmu.routes import parse_route as route_from_spec
 
-    if not isinstance(spec, str):
-        raise ParameterError([f"parameter route: must be a string, got {spec!r}"])
-    text = spec.strip()
-    if text.startswith("{") or text.startswith("["):
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ParameterError([f"parameter route: invalid JSON ({exc.msg} at line {exc.lineno} "
-                                   f"column {exc.colno}): {_short(text)}"]) from None
-        try:
-            return route_from_dict(d)
-        except RouteError as exc:
-            raise ParameterError([f"parameter route: {p}" for p in exc.problems]) from None
-    if text in ROUTES:
-        return get_route(text)
-    raise ParameterError([f"parameter route: unknown route {spec!r}; known routes: "
-                           f"{', '.join(sorted(ROUTES))}, or a JSON route {{\"sections\": [...]}}"])
+    try:
+        return route_from_spec(spec)
+    except RouteError as exc:
+        raise ParameterError([f"parameter route: {p}" for p in exc.problems]) from None
 
 
 def _short(text, n=80):

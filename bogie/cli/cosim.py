@@ -107,13 +107,13 @@ def _system(args):
 
 
 def cmd_run(args):
-    from bogie.cosim.master import CoSimulationError, Master
+    from bogie.cosim.scenarios import run_system
+    from bogie_core.errors import CoSimulationError
 
     system = _system(args)
     out = Path(args.out)
-    master = Master(system, out, output_interval=args.output_interval, progress=not args.no_progress)
     try:
-        result = master.run()
+        result = run_system(system, out, output_interval=args.output_interval, progress=not args.no_progress)
     except CoSimulationError as exc:
         print(f"bogie run: error: {exc}\n  (the rows computed so far are in {out / 'results.csv'}, "
               f"the summary in {out / 'summary.json'})", file=sys.stderr)

@@ -1,20 +1,23 @@
 """The fixed-step co-simulation master on fmpy.
 
-The master knows the FMUs only through their modelDescription.xml, the
-variable names of the connections and the interface contracts of
-:mod:`bogie_core.contracts` (components named ``track``, ``vehicle`` and
-``controller`` are checked against their contract before the run). It never
-imports the physics.
+The master knows FMI and variable names only: the FMUs through their
+modelDescription.xml, the system through :mod:`bogie.cosim.system` (whose one
+check, :func:`~bogie.cosim.system.check_system`, runs before anything starts:
+every FMU against its interface contract, every parameter and connection). It
+never imports the physics; what a run of the standard system reports (maxima in
+mm and mrad, mode changes) is the scenario layer's
+(:func:`bogie.cosim.scenarios.run_system`), passed in as ``monitor`` and
+``summarise``.
 
 - FMI 2 start-up: instantiate, setupExperiment, start values, enter and exit
   initialisation, first exchange of the connected outputs.
 - Fixed step, time t_n = t0 + n*h (never summed); Jacobi (every FMU steps from
   the same inputs) or Gauss-Seidel (in the system's order, each FMU sees the
   outputs its predecessors have just produced).
-- Only connected signals (and a few monitored ones for the summary) cross the
-  FMI boundary every step, through preallocated ctypes arrays; everything else
-  is recorded at the output interval, streamed to CSV as the run goes, so a
-  failed run keeps what it computed.
+- Only connected signals (and the monitored ones) cross the FMI boundary every
+  step, through preallocated ctypes arrays; everything else is recorded at the
+  output interval, streamed to CSV as the run goes, so a failed run keeps what
+  it computed.
 - Every failure names the component, the time and the FMU's own message, and
   every instance is terminated and freed on the way out (an instance that hit
   fmi2Fatal is left alone: pythonfmu has already torn it down).
@@ -23,112 +26,21 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import shutil
 import tempfile
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable, Optional
 
 import numpy as np
 
-from bogie_core.contracts import INTERFACES
+from bogie.cosim.system import check_system, model_description
 from bogie_core.errors import CoSimulationError, SystemDescriptionError
 
+__all__ = ["Master", "RunResult", "check_system", "CoSimulationError"]
+
 _TYPES = ("Real", "Integer", "Boolean")
-
-
-# ------------------------------------------------------------------------------------- checks
-
-def _read_md(path):
-    from fmpy import read_model_description
-
-    return read_model_description(str(path), validate=False)
-
-
-def check_system(system) -> list:
-    """Every problem of a system description, before anything runs.
-
-    Checks the step size and times, that each FMU exists and is co-simulation,
-    that components named after a contract (track, vehicle, controller) have
-    every contract variable with the right type and causality, that every
-    parameter exists, and that each connection joins an output to an input of
-    the same type.
-
-    Returns
-    -------
-    list of str
-        Empty when the system can run.
-    """
-    problems = []
-    if not (isinstance(system.step_size, (int, float)) and math.isfinite(system.step_size) and system.step_size > 0):
-        problems.append(f"step size must be > 0 s, got {system.step_size!r}")
-    if not (math.isfinite(system.stop_time) and system.stop_time > system.start_time):
-        problems.append(f"stop time ({system.stop_time!r}) must be after start time ({system.start_time!r})")
-    if system.algorithm not in ("jacobi", "gauss-seidel"):
-        problems.append(f"algorithm must be 'jacobi' or 'gauss-seidel', got {system.algorithm!r}")
-    names = [c.name for c in system.components]
-    if len(set(names)) != len(names):
-        problems.append(f"component names must be unique, got {names}")
-    variables = {}
-    for comp in system.components:
-        path = Path(comp.fmu_path)
-        if not path.is_file():
-            problems.append(f"component {comp.name}: FMU file {path} not found")
-            continue
-        try:
-            md = _read_md(path)
-        except Exception as exc:  # malformed FMU
-            problems.append(f"component {comp.name}: cannot read {path.name}: {exc}")
-            continue
-        if md.coSimulation is None:
-            problems.append(f"component {comp.name}: {path.name} is not a co-simulation FMU")
-        vars_ = {v.name: v for v in md.modelVariables}
-        variables[comp.name] = vars_
-        contract = INTERFACES.get(comp.name)
-        if contract:
-            for cv in contract:
-                v = vars_.get(cv.name)
-                if v is None:
-                    problems.append(f"component {comp.name} ({path.name}): missing {cv.causality} {cv.name} "
-                                    f"({cv.type}) of the {comp.name} interface")
-                elif v.type != cv.type or v.causality != cv.causality:
-                    problems.append(f"component {comp.name} ({path.name}): {cv.name} is {v.causality} {v.type}, "
-                                    f"the {comp.name} interface needs {cv.causality} {cv.type}")
-        for pname in comp.parameters:
-            v = vars_.get(pname)
-            if v is None:
-                problems.append(f"component {comp.name}: parameter {pname} does not exist in {path.name}")
-            elif v.causality not in ("parameter", "input"):
-                problems.append(f"component {comp.name}: {pname} is a {v.causality}, not a parameter")
-    order = getattr(system, "order", None)
-    if order:
-        unknown = [n for n in order if n not in names]
-        if unknown or sorted(order) != sorted(names):
-            problems.append(f"Gauss-Seidel order {list(order)} must name every component once ({names})")
-    for con in system.connections:
-        ends = []
-        for comp_name, var_name, need in ((con.start_component, con.start_variable, "output"),
-                                          (con.end_component, con.end_variable, "input")):
-            if comp_name not in names:
-                problems.append(f"connection {con.start_component}.{con.start_variable} -> "
-                                f"{con.end_component}.{con.end_variable}: unknown component {comp_name}")
-                ends.append(None)
-                continue
-            v = variables.get(comp_name, {}).get(var_name)
-            if comp_name in variables and v is None:
-                problems.append(f"connection: {comp_name} has no variable {var_name}")
-            elif v is not None and v.causality != need:
-                problems.append(f"connection: {comp_name}.{var_name} is a {v.causality}, must be an {need}")
-            ends.append(v)
-        if all(e is not None for e in ends) and ends[0].type != ends[1].type:
-            problems.append(f"connection {con.start_component}.{con.start_variable} ({ends[0].type}) -> "
-                            f"{con.end_component}.{con.end_variable} ({ends[1].type}): types differ")
-    targets = [(c.end_component, c.end_variable) for c in system.connections]
-    dup = {t for t in targets if targets.count(t) > 1}
-    for t in sorted(dup):
-        problems.append(f"input {t[0]}.{t[1]} is driven by more than one connection")
-    return problems
 
 
 # ------------------------------------------------------------------------------------- runtime
@@ -212,7 +124,7 @@ class RunResult:
 
 @dataclass
 class Master:
-    """Fixed-step master over a :class:`bogie.cosim.ssp.SystemDescription`.
+    """Fixed-step master over a :class:`bogie.cosim.system.SystemDescription`.
 
     Parameters
     ----------
@@ -224,9 +136,11 @@ class Master:
     record : list of "component.variable", optional
         Variables recorded in the CSV; default every Real/Integer output.
     monitor : list of "component.variable", optional
-        Fetched every step for the summary (maxima and mode changes); by default
-        the vehicle's wheelset displacements and attack angles and the
-        controller's modes, when present.
+        Fetched every step: the summary gets ``max_abs`` (the largest absolute value of each monitored Real) and
+        ``changes`` (time, variable, from, to of each monitored Integer).
+    summarise : callable, optional
+        ``summarise(summary) -> dict`` of further summary entries (also after a failed run), merged into the
+        summary before it is written.
     progress : bool
         Show a progress bar.
     """
@@ -236,6 +150,7 @@ class Master:
     output_interval: float = 0.05
     record: list | None = None
     monitor: list | None = None
+    summarise: Optional[Callable] = None
     progress: bool = True
     instances: dict = field(default_factory=dict, init=False)
 
@@ -315,6 +230,8 @@ class Master:
             summary["real_time_factor"] = (n_done * h / wall) if wall > 0 else None
             if monitor_state is not None:
                 summary.update(self._monitor_summary(monitor_state))
+            if self.summarise is not None:
+                summary.update(self.summarise(summary))
             if csv_file is not None:
                 csv_file.close()
             self._free_all()
@@ -335,7 +252,7 @@ class Master:
 
         for comp in self.system.components:
             unzip = extract(str(comp.fmu_path), unzipdir=str(tmp / comp.name))
-            md = _read_md(comp.fmu_path)
+            md = model_description(comp.fmu_path)
             messages = []
 
             def logger(env, instance_name, status, category, message, _m=messages):
@@ -442,15 +359,7 @@ class Master:
         return {"columns": columns, "blocks": built, "index": index}
 
     def _plan_monitor(self):
-        wanted = self.monitor
-        if wanted is None:
-            wanted = []
-            if "vehicle" in self.instances:
-                veh = self.instances["vehicle"].vars
-                wanted += [f"vehicle.{n}" for n in veh if n.startswith(("lateral_displacement_w", "attack_angle_w",
-                                                                        "jointB_state_L"))]
-            if "controller" in self.instances:
-                wanted += [f"controller.{n}" for n in self.instances["controller"].vars if n.startswith("mode_")]
+        wanted = self.monitor or []
         cols = []
         for item in wanted:
             comp, _, var = item.partition(".")
@@ -549,15 +458,7 @@ class Master:
         for (comp, typ), peak in state["peak"].items():
             names = state["blocks"][comp][typ][0]
             mx.update({f"{comp}.{n}": float(v) for n, v in zip(names, peak)})
-        out = {"max_abs": mx, "mode_changes": [c for c in state["changes"] if ".mode_" in c["variable"]],
-               "joint_b_changes": [c for c in state["changes"] if ".jointB_state_" in c["variable"]]}
-        lat = [v for k, v in mx.items() if ".lateral_displacement_w" in k]
-        att = [v for k, v in mx.items() if ".attack_angle_w" in k]
-        if lat:
-            out["max_abs_lateral_displacement_mm"] = 1e3 * max(lat)
-        if att:
-            out["max_abs_attack_angle_mrad"] = 1e3 * max(att)
-        return out
+        return {"max_abs": mx, "changes": state["changes"]}
 
     def _free_all(self):
         for inst in self.instances.values():

@@ -1,4 +1,4 @@
-"""Built-in co-simulation scenarios (system descriptions), each defined once here.
+"""Built-in co-simulation scenarios (system descriptions) and what a run of one reports.
 
 ``default``: the README's main job. A Model II Set 2 vehicle with the
 curve-detection controller (a) runs over straight -> cubic-parabola transition
@@ -7,6 +7,14 @@ route of :mod:`track_fmu.routes`) on FRA class-6 irregularities, at 80 km/h:
 a cant deficiency of about 0.065 rad (~94 mm on standard gauge) on the curve.
 Joint B starts locked (conventional form), unlocks on the curve and relocks
 after the exit.
+
+This is the layer that knows the vehicle: the track takes the vehicle's
+geometry (half wheelset base ``a`` and half bogie-pivot distance ``l0``, after
+the overrides) and a system whose track disagrees with its vehicle is refused
+(:func:`geometry_problems`); :func:`run_system` runs a system with the
+per-vehicle summary (largest wheelset displacement and attack angle in mm and
+mrad, the controller's mode changes and the joint-B changes), the one place
+where those units appear in the co-simulation.
 """
 from __future__ import annotations
 
@@ -14,7 +22,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
-from bogie_core.contracts import JOINT_B_LOCKED, default_connections
+from bogie_core.contracts import TRACK, VEHICLE, by_name, default_connections
+from bogie_core.errors import BogieError, SystemDescriptionError
+from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
 
 DEFAULT_SPEED = 80.0 / 3.6  # m/s
 CONTROLLER_FMUS = {
@@ -23,6 +33,22 @@ CONTROLLER_FMUS = {
     "always-free": "ControllerAlwaysFree.fmu",
     "curvature-preview": "ControllerCurvaturePreview.fmu",
 }
+#: the track parameters that are the vehicle's geometry (names of the vehicle parameters too) [m]
+GEOMETRY = ("a", "l0")
+
+
+def vehicle_geometry(preset: str, overrides: str = "") -> dict:
+    """The vehicle's ``a`` and ``l0`` [m] from its preset and ``NAME=VALUE;...`` overrides (as the FMU takes them).
+
+    Raises
+    ------
+    BogieError
+        An unknown preset or parameter, or an invalid value (what the vehicle FMU would refuse).
+    """
+    from vehicle_fmu.parameters import parse_override, vehicle_parameters
+
+    params = vehicle_parameters(preset, dict(parse_override(item) for item in overrides.split(";") if item.strip()))
+    return {name: float(getattr(params, name)) for name in GEOMETRY}
 
 
 def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irregularities="fra6", seed=1,
@@ -30,6 +56,9 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
                     start_distance=20.0, stop_time=None, step_size=1e-3, algorithm="jacobi",
                     initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None, controller_extra=None):
     """A track + vehicle + controller system with the contract's standard connections.
+
+    The track gets the vehicle's ``a`` and ``l0`` (see :func:`vehicle_geometry`; when the vehicle's parameters
+    are invalid they are left to the vehicle FMU to refuse).
 
     Parameters
     ----------
@@ -39,28 +68,44 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         A key of :data:`CONTROLLER_FMUS` or a path to any FMU with the controller interface.
     stop_time : float, optional
         Default: until the carbody is 30 m short of the route's end.
+
+    Raises
+    ------
+    SystemDescriptionError
+        A bad route (for the default stop time), or ``track_extra`` giving the track another geometry than the
+        vehicle's (see :func:`geometry_problems`).
     """
-    from bogie.cosim.ssp import Component, Connection, SystemDescription
-    from track_fmu.routes import get_route, route_from_dict
+    from bogie.cosim.system import Component, Connection, SystemDescription
+    from track_fmu.geometry import RouteError
+    from track_fmu.routes import parse_route
 
     fmu_dir = Path(fmu_dir)
     if stop_time is None:
-        import json
-
-        r = route_from_dict(json.loads(route)) if route.lstrip().startswith("{") else get_route(route)
-        stop_time = max((r.length - 30.0 - start_distance) / speed, step_size)
+        try:
+            length = parse_route(route).length
+        except RouteError as exc:
+            raise SystemDescriptionError([f"track route: {p}" for p in exc.problems]) from None
+        stop_time = max((length - 30.0 - start_distance) / speed, step_size)
+    try:
+        geometry = vehicle_geometry(preset, overrides)
+    except BogieError:  # the vehicle FMU names it when the run starts
+        geometry = {}
     ctrl_path = Path(controller) if (controller not in CONTROLLER_FMUS) else fmu_dir / CONTROLLER_FMUS[controller]
     track = Component("track", str(fmu_dir / "BogieTrack.fmu"), {
         "route": route, "irregularities": irregularities, "seed": seed, "speed": speed,
-        "start_distance": start_distance, **(track_extra or {})})
+        "start_distance": start_distance, **geometry, **(track_extra or {})}, "track")
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
         "preset": preset, "overrides": overrides, "speed": speed, "conicity": conicity,
-        "start_distance": start_distance, "initial_joint_b": initial_joint_b, **(vehicle_extra or {})})
-    ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}))
+        "start_distance": start_distance, "initial_joint_b": initial_joint_b, **(vehicle_extra or {})}, "vehicle")
+    ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}), "controller")
     conns = [Connection(*c) for c in default_connections()]
-    return SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),
-                             step_size=step_size, stop_time=stop_time, start_time=0.0, algorithm=algorithm,
-                             order=("track", "controller", "vehicle") if algorithm == "gauss-seidel" else None)
+    system = SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),
+                               step_size=step_size, stop_time=stop_time, start_time=0.0, algorithm=algorithm,
+                               order=("track", "controller", "vehicle") if algorithm == "gauss-seidel" else None)
+    problems = geometry_problems(system, {"track": "track", "vehicle": "vehicle", "controller": "controller"})
+    if problems:
+        raise SystemDescriptionError(problems, f"system {name!r}")
+    return system
 
 
 def default_scenario(fmu_dir=DEFAULT_DEST, **changes):
@@ -72,6 +117,106 @@ SCENARIOS = {"default": default_scenario}
 
 
 def with_controller(system, controller_path):
-    """The same system with another controller FMU (the swap the users do)."""
-    comps = tuple(replace(c, fmu_path=str(controller_path)) if c.name == "controller" else c for c in system.components)
+    """The same system with another controller FMU in the controller's place (the swap the users do)."""
+    from bogie.cosim.system import component_interfaces
+
+    interfaces = component_interfaces(system)
+    comps = tuple(replace(c, fmu_path=str(controller_path), interface="controller")
+                  if interfaces.get(c.name) == "controller" or c.name == "controller" else c
+                  for c in system.components)
     return replace(system, components=comps)
+
+
+# ----------------------------------------------------------------------------- checks and summary
+def geometry_problems(system, interfaces=None) -> list:
+    """Every track whose ``a`` or ``l0`` differs from the vehicle it feeds (an empty list when they agree).
+
+    A track component (interface ``track``) connected to a vehicle component (interface ``vehicle``) must
+    have the vehicle's geometry: the track's values (its parameters, else the contract's start values) against
+    the vehicle's preset and overrides (:func:`vehicle_geometry`). A vehicle whose parameters are invalid is
+    left to the vehicle FMU to refuse.
+    """
+    from bogie.cosim.system import component_interfaces
+
+    interfaces = component_interfaces(system) if interfaces is None else interfaces
+    track_start, vehicle_start = by_name(TRACK), by_name(VEHICLE)
+    pairs = {(c.start_component, c.end_component) for c in system.connections
+             if interfaces.get(c.start_component) == "track" and interfaces.get(c.end_component) == "vehicle"}
+    problems = []
+    for track_name, vehicle_name in sorted(pairs):
+        track, vehicle = system.component(track_name), system.component(vehicle_name)
+        preset = vehicle.parameters.get("preset", vehicle_start["preset"].start)
+        overrides = vehicle.parameters.get("overrides", vehicle_start["overrides"].start)
+        try:
+            want = vehicle_geometry(preset, overrides)
+        except BogieError:
+            continue
+        for name in GEOMETRY:
+            got = track.parameters.get(name, track_start[name].start)
+            if got != want[name]:
+                problems.append(f"component {track_name!r}: track parameter {name} = {got!r} m differs from "
+                                f"{name} = {want[name]!r} m of vehicle {vehicle_name!r} (preset {preset!r}"
+                                f"{f', overrides {overrides!r}' if overrides else ''}); give the track the "
+                                f"vehicle's {' and '.join(GEOMETRY)}")
+    return problems
+
+
+def vehicle_monitor(system, interfaces) -> list:
+    """The variables a run of ``system`` follows every step: per vehicle the wheelset displacements, attack
+    angles and joint-B states, per controller the bogie modes."""
+    names = {"vehicle": [f"lateral_displacement_{w}" for w in WHEELSETS] + [f"attack_angle_{w}" for w in WHEELSETS]
+             + [f"jointB_state_{s}" for s in LEVER_SLOTS],
+             "controller": [f"mode_{b}" for b in BOGIES]}
+    return [f"{c.name}.{n}" for c in system.components for n in names.get(interfaces.get(c.name), ())]
+
+
+def vehicle_summary(summary: dict, interfaces: dict) -> dict:
+    """The per-vehicle entries of a run's summary, from the master's ``max_abs`` and ``changes``.
+
+    Returns
+    -------
+    dict
+        ``max_abs_lateral_displacement_mm`` and ``max_abs_attack_angle_mrad`` (the largest over every vehicle's
+        wheelsets) when a vehicle was monitored, ``mode_changes`` (controllers' ``mode_*``) and
+        ``joint_b_changes`` (vehicles' ``jointB_state_*``), each a list of {time_s, variable, from, to}.
+    """
+    def belongs(entry, interface, prefix):  # "component.variable" of a component with that interface
+        component, _, variable = entry.partition(".")
+        return interfaces.get(component) == interface and variable.startswith(prefix)
+
+    mx, changes = summary.get("max_abs", {}), summary.get("changes", [])
+    out = {"mode_changes": [c for c in changes if belongs(c["variable"], "controller", "mode_")],
+           "joint_b_changes": [c for c in changes if belongs(c["variable"], "vehicle", "jointB_state_")]}
+    for key, prefix in (("max_abs_lateral_displacement_mm", "lateral_displacement_"),
+                        ("max_abs_attack_angle_mrad", "attack_angle_")):
+        peaks = [v for k, v in mx.items() if belongs(k, "vehicle", prefix)]
+        if peaks:
+            out[key] = 1e3 * max(peaks)  # m -> mm, rad -> mrad
+    return out
+
+
+def run_system(system, out_dir, **master_options):
+    """Check the geometry, then run ``system`` with the :class:`~bogie.cosim.master.Master` and the per-vehicle
+    summary (:func:`vehicle_summary`); keyword arguments go to the master (``output_interval``, ``record``,
+    ``progress``).
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    SystemDescriptionError
+        Every problem of :func:`~bogie.cosim.system.check_system` and :func:`geometry_problems`.
+    CoSimulationError
+        An FMU failed (the summary and the rows computed so far are written).
+    """
+    from bogie.cosim.master import Master
+    from bogie.cosim.system import component_interfaces
+
+    interfaces = component_interfaces(system)
+    problems = geometry_problems(system, interfaces)
+    if problems:
+        raise SystemDescriptionError(problems, f"system {system.name!r}")
+    return Master(system, out_dir, monitor=vehicle_monitor(system, interfaces),
+                  summarise=lambda summary: vehicle_summary(summary, interfaces), **master_options).run()

@@ -1,15 +1,15 @@
-"""A co-simulation system description and its SSP 1.0 (System Structure and Parameterization) form.
+"""The SSP 1.0 (System Structure and Parameterization) form of a co-simulation system.
 
-:class:`SystemDescription` is the tool-independent description of a system of
-FMUs: components (an FMU and its parameter values), connections (output ->
-input), the step size, start/stop time and the master algorithm.
-:func:`write_ssp` packs it as an ``.ssp`` archive::
+The system model (:class:`~bogie.cosim.system.SystemDescription`) and its one check
+(:func:`~bogie.cosim.system.check_system`) are in :mod:`bogie.cosim.system`; this
+module only reads and writes them. :func:`write_ssp` packs a system as an ``.ssp`` archive::
 
     SystemStructure.ssd
     resources/<fmu files>            (one file per distinct FMU, shared by its instances)
 
 and :func:`read_ssp` reads such an archive back, validating it and reporting
-*every* problem at once in one :class:`SystemDescriptionError`.
+*every* problem at once in one :class:`SystemDescriptionError` (the SSD's own
+problems and those of :func:`~bogie.cosim.system.check_system`).
 
 What is written (each choice checked by running the files in Ecos 0.7.2 and libcosim):
 
@@ -22,11 +22,15 @@ What is written (each choice checked by running the files in Ecos 0.7.2 and libc
   modelDescription (Enumeration variables are written as Integer);
 - a connector is declared for every connected variable, with the FMU
   variable's causality as its kind and its type as ``ssc:<Type>``;
+- a component's declared interface (``Component.interface``) as an
+  ``ssd:Annotations`` entry of type :data:`PSB_ANNOTATION_TYPE`;
 - ``ssd:DefaultExperiment startTime/stopTime`` (ignored by Ecos, G-E3) with two
   annotations: ours (:data:`PSB_ANNOTATION_TYPE`: step size, algorithm,
   Gauss-Seidel order) and OSP's ``osp:FixedStepAlgorithm baseStepSize`` (read by libcosim).
 
-Reals are written with ``repr`` (17 significant digits, exact round trip).
+The SSD is built with :mod:`xml.etree.ElementTree` (escaping by the library) and
+valid against the SSP 1.0 schema fmpy ships (``tests/test_ssp.py``). Reals are
+written with ``repr`` (17 significant digits, exact round trip).
 """
 from __future__ import annotations
 
@@ -35,17 +39,22 @@ import os
 import re
 import shutil
 import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Optional
 from xml.etree import ElementTree as ET
-from xml.sax.saxutils import quoteattr
 
+from bogie.cosim.system import (
+    ALGORITHMS,
+    Component,
+    Connection,
+    SystemDescription,
+    check_system,
+    fmu_variables,
+)
 from bogie_core.errors import SystemDescriptionError
 
 __all__ = [
     "SystemDescriptionError", "Component", "Connection", "SystemDescription", "write_ssp", "read_ssp",
-    "system_problems", "SSD_FILE", "PARAMETER_SET", "ALGORITHMS",
+    "SSD_FILE", "PARAMETER_SET", "ALGORITHMS",
     "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "PSB_NS", "OSP_ANNOTATION_TYPE", "PSB_ANNOTATION_TYPE",
 ]
 
@@ -61,222 +70,17 @@ PSB_ANNOTATION_TYPE = "org.perfect-steering-bogie.cosimulation"
 REQUIRED_PREFIXES = {SSD_NS: "ssd", SSC_NS: "ssc", SSV_NS: "ssv"}
 
 SSD_FILE = "SystemStructure.ssd"
+#: largest SSD or parameter file read [bytes] (ours are ~0.1 MB)
+MAX_XML_BYTES = 16 * 2**20
 PARAMETER_SET = "initialValues"
-ALGORITHMS = ("jacobi", "gauss-seidel")
 _TYPES = ("Real", "Integer", "Boolean", "String")
-#: causalities that may be given a value in the parameter set (setting an output of a pythonfmu FMU
-#: raises inside the FMU: fmi2Fatal)
-_SETTABLE = ("parameter", "input")
 _KINDS = {"input": "input", "output": "output", "parameter": "parameter",
           "calculatedParameter": "calculatedParameter"}
 
 
-# ============================================================================ data model
-@dataclass(frozen=True)
-class Component:
-    """One FMU instance.
-
-    Parameters
-    ----------
-    name : str
-        Instance name (unique in the system; no ``::`` and no ``.``).
-    fmu_path : str or path-like
-        The FMU file (stored as ``str``).
-    parameters : dict
-        Start values by FMU variable name (float, int, bool or str).
-    """
-
-    name: str
-    fmu_path: str
-    parameters: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        object.__setattr__(self, "fmu_path", os.fspath(self.fmu_path))
-        object.__setattr__(self, "parameters", dict(self.parameters))
-
-
-@dataclass(frozen=True)
-class Connection:
-    """A connection ``start_component.start_variable -> end_component.end_variable`` (output to input)."""
-
-    start_component: str
-    start_variable: str
-    end_component: str
-    end_variable: str
-
-    def __str__(self):
-        return f"{self.start_component}.{self.start_variable} -> {self.end_component}.{self.end_variable}"
-
-
-@dataclass(frozen=True)
-class SystemDescription:
-    """A co-simulation system.
-
-    Parameters
-    ----------
-    name : str
-    components : sequence of Component
-    connections : sequence of Connection or of 4-tuples
-        (e.g. :func:`bogie_core.contracts.default_connections`)
-    step_size : float
-        Communication step [s], > 0.
-    stop_time : float
-        [s], > start_time.
-    start_time : float
-    algorithm : {"jacobi", "gauss-seidel"}
-    order : sequence of str or None
-        Gauss-Seidel evaluation order (every component once); None = the
-        order of ``components``.
-
-    Raises
-    ------
-    SystemDescriptionError
-        Listing every problem (see :func:`system_problems`).
-    """
-
-    name: str
-    components: tuple
-    connections: tuple
-    step_size: float
-    stop_time: float
-    start_time: float = 0.0
-    algorithm: str = "jacobi"
-    order: Optional[tuple] = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "components", tuple(self.components))
-        object.__setattr__(self, "connections", tuple(
-            c if isinstance(c, Connection) else Connection(*c) for c in self.connections))
-        if self.order is not None:
-            object.__setattr__(self, "order", tuple(self.order))
-        problems = system_problems(self)
-        if problems:
-            raise SystemDescriptionError(problems, f"system {self.name!r}")
-
-    def component(self, name: str) -> Component:
-        for c in self.components:
-            if c.name == name:
-                return c
-        raise KeyError(name)
-
-    @property
-    def evaluation_order(self) -> tuple:
-        """Component names in Gauss-Seidel order (``order`` or declaration order)."""
-        return self.order if self.order is not None else tuple(c.name for c in self.components)
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def system_problems(system) -> list:
-    """Every structural problem of a system description (no file access).
-
-    Checks: a non-empty name; at least one component; components are
-    :class:`Component` with unique, non-empty names free of ``::`` and ``.``
-    (Ecos identifiers are ``instance::variable``); parameter names are strings
-    and values float/int/bool/str; step size finite > 0; start time finite; stop
-    time finite > start time; the algorithm; the order (each component once);
-    connections reference known components, and no input is driven twice.
-    """
-    problems = []
-    if not isinstance(system.name, str) or not system.name.strip():
-        problems.append(f"system name: must be a non-empty string, got {system.name!r}")
-    names = []
-    if not system.components:
-        problems.append("components: the system needs at least one component")
-    for i, c in enumerate(system.components):
-        if not isinstance(c, Component):
-            problems.append(f"component {i}: must be a Component, got {c!r}")
-            continue
-        if not isinstance(c.name, str) or not c.name or "::" in c.name or "." in c.name:
-            problems.append(f"component {i}: name must be a non-empty string without '::' or '.', got {c.name!r}")
-        elif c.name in names:
-            problems.append(f"component {c.name!r}: duplicate name")
-        names.append(c.name)
-        for k, v in c.parameters.items():
-            if not isinstance(k, str) or not k:
-                problems.append(f"component {c.name!r}: parameter name must be a non-empty string, got {k!r}")
-            elif not isinstance(v, (bool, int, float, str)):
-                problems.append(f"component {c.name!r}: parameter {k!r} must be float, int, bool or str, "
-                                f"got {type(v).__name__} {v!r}")
-            elif isinstance(v, float) and not math.isfinite(v):
-                problems.append(f"component {c.name!r}: parameter {k!r} must be finite, got {v!r}")
-    known = set(names)
-    if not (_is_number(system.step_size) and math.isfinite(system.step_size) and system.step_size > 0):
-        problems.append(f"step_size: must be a finite number > 0, got {system.step_size!r}")
-    start_ok = _is_number(system.start_time) and math.isfinite(system.start_time)
-    if not start_ok:
-        problems.append(f"start_time: must be a finite number, got {system.start_time!r}")
-    if not (_is_number(system.stop_time) and math.isfinite(system.stop_time)):
-        problems.append(f"stop_time: must be a finite number, got {system.stop_time!r}")
-    elif start_ok and system.stop_time <= system.start_time:
-        problems.append(f"stop_time: must be > start_time = {system.start_time!r}, got {system.stop_time!r}")
-    if system.algorithm not in ALGORITHMS:
-        problems.append(f"algorithm: must be one of {', '.join(ALGORITHMS)}, got {system.algorithm!r}")
-    if system.order is not None:
-        order = list(system.order)
-        unknown = [n for n in order if n not in known]
-        missing = [n for n in names if n not in order]
-        twice = sorted({n for n in order if order.count(n) > 1})
-        if unknown:
-            problems.append(f"order: unknown component(s) {unknown}")
-        if missing:
-            problems.append(f"order: component(s) {missing} missing")
-        if twice:
-            problems.append(f"order: component(s) {twice} listed more than once")
-    driven = {}
-    for c in system.connections:
-        fields = (c.start_component, c.start_variable, c.end_component, c.end_variable)
-        if not all(isinstance(f, str) and f for f in fields):
-            problems.append(f"connection {c}: every field must be a non-empty string")
-            continue
-        for comp in (c.start_component, c.end_component):
-            if comp not in known:
-                problems.append(f"connection {c}: unknown component {comp!r}")
-        key = (c.end_component, c.end_variable)
-        if key in driven:
-            problems.append(f"connection {c}: input {c.end_component}.{c.end_variable} is already driven "
-                            f"by {driven[key]}")
-        else:
-            driven[key] = c
-    return problems
-
-
-# ============================================================================ FMU helpers
-def _fmu_variables(fmu_path) -> dict:
-    """name -> (type, causality) from the FMU's modelDescription.xml."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu_path), validate=False)
-    out = {}
-    for v in md.modelVariables:
-        vtype = "Integer" if v.type == "Enumeration" else v.type
-        out[v.name] = (vtype, v.causality)
-    return out
-
-
-def _value_problem(vtype, value):
-    """None if ``value`` can be written as an ssv value of ``vtype``, else the reason."""
-    if vtype == "Real":
-        if not _is_number(value):
-            return f"a Real needs a float, got {type(value).__name__} {value!r}"
-        if not math.isfinite(value):
-            return f"a Real must be finite, got {value!r}"
-    elif vtype == "Integer":
-        if not isinstance(value, int) or isinstance(value, bool):
-            return f"an Integer needs an int, got {type(value).__name__} {value!r}"
-        if not -2**31 <= value < 2**31:
-            return f"an Integer must fit in 32 bits, got {value!r}"
-    elif vtype == "Boolean":
-        if not isinstance(value, bool):
-            return f"a Boolean needs a bool, got {type(value).__name__} {value!r}"
-    elif vtype == "String":
-        if not isinstance(value, str):
-            return f"a String needs a str, got {type(value).__name__} {value!r}"
-    else:
-        return f"variables of type {vtype} are not supported"
-    return None
+# ============================================================================ values
+def _t(ns, tag):
+    return f"{{{ns}}}{tag}"
 
 
 def _format_value(vtype, value) -> str:
@@ -310,17 +114,11 @@ def _parse_value(vtype, text):
     return text
 
 
-def _value_type(value) -> str:
-    if isinstance(value, bool):
-        return "Boolean"
-    if isinstance(value, int):
-        return "Integer"
-    if isinstance(value, float):
-        return "Real"
-    return "String"
-
-
 # ============================================================================ writing
+for _prefix, _uri in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_NS), ("psb", PSB_NS)):
+    ET.register_namespace(_prefix, _uri)  # the literal prefixes Ecos needs
+
+
 def write_ssp(system: SystemDescription, path) -> Path:
     """Write ``system`` as an SSP 1.0 archive.
 
@@ -338,72 +136,21 @@ def write_ssp(system: SystemDescription, path) -> Path:
     Raises
     ------
     SystemDescriptionError
-        Listing every problem: an FMU file that is missing or unreadable, a
-        parameter or connected variable the FMU does not have, a parameter
-        value that does not fit the variable's type, a connection whose start
-        is not an output, whose end is not an input, or whose types differ.
-        Nothing is written then.
+        Listing every problem :func:`~bogie.cosim.system.check_system` finds (an FMU file that is missing or
+        unreadable, a parameter or connected variable the FMU does not have, a parameter value that does not
+        fit the variable's type, a connection whose start is not an output, whose end is not an input, or
+        whose types differ, an interface variable missing). Nothing is written then.
     """
     path = Path(path)
-    problems = []
-    variables = {}  # fmu_path -> {name: (type, causality)}
-    for c in system.components:
-        if c.fmu_path in variables:
-            continue
-        if not Path(c.fmu_path).is_file():
-            problems.append(f"component {c.name!r}: FMU file {c.fmu_path!r} not found")
-            variables[c.fmu_path] = None
-            continue
-        try:
-            variables[c.fmu_path] = _fmu_variables(c.fmu_path)
-        except Exception as exc:
-            problems.append(f"component {c.name!r}: cannot read the modelDescription of {c.fmu_path!r}: {exc}")
-            variables[c.fmu_path] = None
-    comp = {c.name: c for c in system.components}
-    param_types = {}
-    for c in system.components:
-        vs = variables[c.fmu_path]
-        if vs is None:
-            continue
-        for k, v in c.parameters.items():
-            if k not in vs:
-                problems.append(f"component {c.name!r}: parameter {k!r} is not a variable of {Path(c.fmu_path).name}")
-                continue
-            if vs[k][1] not in _SETTABLE:
-                problems.append(f"component {c.name!r}: parameter {k!r} has causality {vs[k][1]!r}; only "
-                                f"{' and '.join(_SETTABLE)} variables take start values")
-                continue
-            why = _value_problem(vs[k][0], v)
-            if why:
-                problems.append(f"component {c.name!r}: parameter {k!r}: {why}")
-            param_types[(c.name, k)] = vs[k][0]
-    connectors = {c.name: {} for c in system.components}  # name -> {variable: (type, kind)}
-    for conn in system.connections:
-        types = []
-        for cname, var, want in ((conn.start_component, conn.start_variable, "output"),
-                                 (conn.end_component, conn.end_variable, "input")):
-            vs = variables[comp[cname].fmu_path]
-            if vs is None:
-                types.append(None)
-                continue
-            if var not in vs:
-                problems.append(f"connection {conn}: {Path(comp[cname].fmu_path).name} (component {cname!r}) "
-                                f"has no variable {var!r}")
-                types.append(None)
-                continue
-            vtype, causality = vs[var]
-            if causality != want:
-                problems.append(f"connection {conn}: {cname}.{var} has causality {causality!r}, expected {want!r}")
-            if vtype not in _TYPES:
-                problems.append(f"connection {conn}: {cname}.{var} has unsupported type {vtype}")
-            connectors[cname].setdefault(var, (vtype, _KINDS.get(causality, "inout")))
-            types.append(vtype)
-        if None not in types and types[0] != types[1]:
-            problems.append(f"connection {conn}: type {types[0]} of {conn.start_component}.{conn.start_variable} "
-                            f"differs from type {types[1]} of {conn.end_component}.{conn.end_variable}")
+    problems = check_system(system)
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r} (writing {path})")
-
+    variables = {c.name: fmu_variables(c.fmu_path) for c in system.components}
+    connectors = {c.name: {} for c in system.components}  # name -> {variable: (type, kind)}
+    for conn in system.connections:
+        for cname, var in ((conn.start_component, conn.start_variable), (conn.end_component, conn.end_variable)):
+            vtype, causality = variables[cname][var]
+            connectors[cname].setdefault(var, (vtype, _KINDS.get(causality, "inout")))
     # one archive file per distinct FMU; disambiguate equal base names
     sources, used = {}, set()
     for c in system.components:
@@ -416,8 +163,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
             k += 1
         used.add(arc)
         sources[c.fmu_path] = arc
-
-    ssd = _ssd_text(system, sources, connectors, param_types)
+    ssd = ssd_bytes(system, sources, connectors, variables)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -428,69 +174,76 @@ def write_ssp(system: SystemDescription, path) -> Path:
     return path
 
 
-def _ssd_text(system, sources, connectors, param_types) -> str:
-    q = quoteattr
-    L = ['<?xml version="1.0" encoding="UTF-8"?>',
-         f'<ssd:SystemStructureDescription xmlns:ssd="{SSD_NS}" xmlns:ssc="{SSC_NS}" xmlns:ssv="{SSV_NS}"',
-         f'    xmlns:osp="{OSP_NS}" xmlns:psb="{PSB_NS}" name={q(system.name)} version="1.0">',
-         f'  <ssd:System name={q(system.name)}>',
-         '    <ssd:Elements>']
+def ssd_bytes(system, sources, connectors, variables) -> bytes:
+    """The SystemStructure.ssd of ``system`` (UTF-8).
+
+    Parameters
+    ----------
+    system : SystemDescription
+    sources : dict
+        FMU path -> its path in the archive.
+    connectors : dict
+        Component name -> {variable: (type, kind)} of its connected variables.
+    variables : dict
+        Component name -> {variable: (type, causality)} of its FMU.
+    """
+    def sub(parent, ns, tag, **attrib):
+        return ET.SubElement(parent, _t(ns, tag), attrib)
+
+    root = ET.Element(_t(SSD_NS, "SystemStructureDescription"), {"name": system.name, "version": "1.0"})
+    elements = sub(sub(root, SSD_NS, "System", name=system.name), SSD_NS, "Elements")
     for c in system.components:
-        L.append(f'      <ssd:Component name={q(c.name)} type="application/x-fmu-sharedlibrary" '
-                 f'source={q(sources[c.fmu_path])}>')
+        comp = sub(elements, SSD_NS, "Component", name=c.name, type="application/x-fmu-sharedlibrary",
+                   source=sources[c.fmu_path])
         if connectors[c.name]:
-            L.append('        <ssd:Connectors>')
+            declared = sub(comp, SSD_NS, "Connectors")
             for var, (vtype, kind) in connectors[c.name].items():
-                L.append(f'          <ssd:Connector name={q(var)} kind="{kind}"><ssc:{vtype}/></ssd:Connector>')
-            L.append('        </ssd:Connectors>')
+                sub(sub(declared, SSD_NS, "Connector", name=var, kind=kind), SSC_NS, vtype)
         if c.parameters:
-            L += ['        <ssd:ParameterBindings>',
-                  '          <ssd:ParameterBinding>',
-                  '            <ssd:ParameterValues>',
-                  f'              <ssv:ParameterSet version="1.0" name="{PARAMETER_SET}">',
-                  '                <ssv:Parameters>']
+            binding = sub(sub(comp, SSD_NS, "ParameterBindings"), SSD_NS, "ParameterBinding")
+            pset = sub(sub(binding, SSD_NS, "ParameterValues"), SSV_NS, "ParameterSet", version="1.0",
+                       name=PARAMETER_SET)
+            params = sub(pset, SSV_NS, "Parameters")
             for k, v in c.parameters.items():
-                vtype = param_types[(c.name, k)]
-                L.append(f'                  <ssv:Parameter name={q(k)}><ssv:{vtype} '
-                         f'value={q(_format_value(vtype, v))}/></ssv:Parameter>')
-            L += ['                </ssv:Parameters>',
-                  '              </ssv:ParameterSet>',
-                  '            </ssd:ParameterValues>',
-                  '          </ssd:ParameterBinding>',
-                  '        </ssd:ParameterBindings>']
-        L.append('      </ssd:Component>')
-    L.append('    </ssd:Elements>')
+                vtype = variables[c.name][k][0]
+                sub(sub(params, SSV_NS, "Parameter", name=k), SSV_NS, vtype, value=_format_value(vtype, v))
+        if c.interface is not None:
+            note = sub(sub(comp, SSD_NS, "Annotations"), SSC_NS, "Annotation", type=PSB_ANNOTATION_TYPE)
+            sub(note, PSB_NS, "Interface", name=c.interface)
     if system.connections:
-        L.append('    <ssd:Connections>')
+        conns = sub(root.find(_t(SSD_NS, "System")), SSD_NS, "Connections")
         for c in system.connections:
-            L.append(f'      <ssd:Connection startElement={q(c.start_component)} startConnector={q(c.start_variable)} '
-                     f'endElement={q(c.end_component)} endConnector={q(c.end_variable)}/>')
-        L.append('    </ssd:Connections>')
-    L.append('  </ssd:System>')
-    L += [f'  <ssd:DefaultExperiment startTime="{float(system.start_time)!r}" stopTime="{float(system.stop_time)!r}">',
-          '    <ssd:Annotations>',
-          f'      <ssc:Annotation type="{PSB_ANNOTATION_TYPE}">',
-          f'        <psb:MasterAlgorithm algorithm="{system.algorithm}" stepSize="{float(system.step_size)!r}">']
+            sub(conns, SSD_NS, "Connection", startElement=c.start_component, startConnector=c.start_variable,
+                endElement=c.end_component, endConnector=c.end_variable)
+    exp = sub(root, SSD_NS, "DefaultExperiment", startTime=repr(float(system.start_time)),
+              stopTime=repr(float(system.stop_time)))
+    notes = sub(exp, SSD_NS, "Annotations")
+    ours = sub(sub(notes, SSC_NS, "Annotation", type=PSB_ANNOTATION_TYPE), PSB_NS, "MasterAlgorithm",
+               algorithm=system.algorithm, stepSize=repr(float(system.step_size)))
     if system.order is not None:
-        L.append('          <psb:Order>')
-        L += [f'            <psb:Component name={q(n)}/>' for n in system.order]
-        L.append('          </psb:Order>')
-    L += ['        </psb:MasterAlgorithm>',
-          '      </ssc:Annotation>',
-          f'      <ssc:Annotation type="{OSP_ANNOTATION_TYPE}">',
-          f'        <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{float(system.step_size)!r}"/></osp:Algorithm>',
-          '      </ssc:Annotation>',
-          '    </ssd:Annotations>',
-          '  </ssd:DefaultExperiment>',
-          '</ssd:SystemStructureDescription>', '']
-    return "\n".join(L)
+        order = sub(ours, PSB_NS, "Order")
+        for n in system.order:
+            sub(order, PSB_NS, "Component", name=n)
+    osp = sub(sub(notes, SSC_NS, "Annotation", type=OSP_ANNOTATION_TYPE), OSP_NS, "Algorithm")
+    sub(osp, OSP_NS, "FixedStepAlgorithm", baseStepSize=repr(float(system.step_size)))
+    _indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True).replace(b" />", b"/>") + b"\n"
+
+
+_ONE_LINE = {_t(SSD_NS, "Connector"), _t(SSV_NS, "Parameter")}  # a connector or parameter and its type: one line
+
+
+def _indent(el, level=0):
+    """Two-space indentation, each connector and parameter on one line (as ``ET.indent`` would not)."""
+    if len(el) and el.tag not in _ONE_LINE:
+        el.text = "\n" + "  " * (level + 1)
+        for child in el:
+            _indent(child, level + 1)
+            child.tail = "\n" + "  " * (level + 1)
+        el[-1].tail = "\n" + "  " * level
 
 
 # ============================================================================ reading
-def _t(ns, tag):
-    return f"{{{ns}}}{tag}"
-
-
 def _prefix_problems(text: str) -> list:
     problems = []
     for prefix, uri in re.findall(r'xmlns:([\w.-]+)\s*=\s*["\']([^"\']*)["\']', text):
@@ -502,6 +255,47 @@ def _prefix_problems(text: str) -> list:
         problems.append(f"{SSD_FILE}: an SSP namespace is the default namespace; Ecos requires the "
                         f"prefixes ssd:/ssc:/ssv:")
     return problems
+
+
+class _DocumentTypeFound(Exception):
+    pass
+
+
+def _parse_member(zf, name, with_text=False):
+    """Parse one XML file of the archive, refusing what a hostile file could do.
+
+    Refused: a file larger than :data:`MAX_XML_BYTES` (checked on the archive's size and again while reading,
+    so a zip bomb is not inflated), and any document type declaration: no entity is ever expanded or loaded
+    (billion laughs, external entities). Raises SystemDescriptionError naming the file.
+    """
+    from xml.parsers import expat
+
+    info = zf.getinfo(name)
+    if info.file_size > MAX_XML_BYTES:
+        raise SystemDescriptionError([f"{name}: {info.file_size} bytes, more than the {MAX_XML_BYTES} allowed"])
+    with zf.open(info) as fh:
+        raw = fh.read(MAX_XML_BYTES + 1)
+    if len(raw) > MAX_XML_BYTES:
+        raise SystemDescriptionError([f"{name}: more than the {MAX_XML_BYTES} bytes allowed"])
+    scan = expat.ParserCreate()
+
+    def refuse(*_):
+        raise _DocumentTypeFound
+
+    scan.StartDoctypeDeclHandler = scan.EntityDeclHandler = refuse
+    try:
+        scan.Parse(raw, True)
+    except _DocumentTypeFound:
+        raise SystemDescriptionError([f"{name}: a document type declaration (DOCTYPE or ENTITY) is not allowed "
+                                      "in an SSP file (entities could expand without bound or read files)"]) from None
+    except expat.ExpatError:
+        pass  # reported with its position below
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        line, col = exc.position
+        raise SystemDescriptionError([f"{name}: malformed XML at line {line}, column {col + 1}: {exc}"]) from None
+    return (root, raw.decode("utf-8", errors="replace")) if with_text else root
 
 
 def _safe_member(name: str) -> bool:
@@ -572,13 +366,10 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
         members = set(zf.namelist())
         if SSD_FILE not in members:
             raise SystemDescriptionError([f"{SSD_FILE} missing from the archive (it holds: {sorted(members) or 'nothing'})"], where)
-        raw = zf.read(SSD_FILE)
-        text = raw.decode("utf-8", errors="replace")
         try:
-            root = ET.fromstring(raw)
-        except ET.ParseError as exc:
-            line, col = exc.position
-            raise SystemDescriptionError([f"{SSD_FILE}: malformed XML at line {line}, column {col + 1}: {exc}"], where) from None
+            root, text = _parse_member(zf, SSD_FILE, with_text=True)
+        except SystemDescriptionError as exc:
+            raise SystemDescriptionError(exc.problems, where) from None
         problems = _prefix_problems(text) if require_ecos_prefixes else []
         parsed = _parse_ssd(root, members, zf, problems)
         # extract the FMUs that are present, then check the SSD against their modelDescriptions
@@ -591,41 +382,26 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
                 with zf.open(src) as fin, open(target, "wb") as fout:
                     shutil.copyfileobj(fin, fout)
                 written.append(target)
-            _check_against_fmus(parsed, extract_dir, problems)
-            comps = [Component(c["name"], str(extract_dir / c["source"]) if c["source"] else "", c["parameters"])
-                     for c in parsed["components"] if c["name"]]
-            # system-level checks too (order, names, inputs driven twice ...); values already reported as
-            # missing/bad get placeholders so that they are not reported twice
+            comps = [Component(c["name"], str(extract_dir / c["source"]) if c["source"] else "", c["parameters"],
+                               c["interface"]) for c in parsed["components"] if c["name"]]
+            # values already reported as missing or bad get placeholders, so that they are not reported twice
             start = parsed["start_time"]
-            candidate = _Unchecked(parsed["name"] or "?", comps, parsed["connections"],
-                                   1.0 if parsed["step_size"] is None else parsed["step_size"],
-                                   start + 1.0 if parsed["stop_time"] is None else parsed["stop_time"],
-                                   start, parsed["algorithm"] if parsed["algorithm"] in ALGORITHMS else "jacobi",
-                                   parsed["order"])
-            problems.extend(system_problems(candidate))
-            problems = list(dict.fromkeys(problems))  # the same message from two checks: once
+            system = SystemDescription(parsed["name"] or "?", comps, parsed["connections"],
+                                       1.0 if parsed["step_size"] is None else parsed["step_size"],
+                                       start + 1.0 if parsed["stop_time"] is None else parsed["stop_time"],
+                                       start, parsed["algorithm"] if parsed["algorithm"] in ALGORITHMS else "jacobi",
+                                       parsed["order"], check=False)
+            unreadable = {c["name"] for c in parsed["components"] if not c["source_ok"]}
+            problems += check_system(system, unreadable=unreadable)
+            problems += _connector_problems(parsed, system, unreadable)
+            problems = list(dict.fromkeys(problems))  # the same message from the SSD and the system check: once
             if problems:
                 raise SystemDescriptionError(problems, where)
-            system = SystemDescription(parsed["name"], comps, parsed["connections"], parsed["step_size"],
-                                       parsed["stop_time"], parsed["start_time"], parsed["algorithm"],
-                                       parsed["order"])
         except BaseException:
             for t in written:
                 t.unlink(missing_ok=True)
             raise
     return system
-
-
-@dataclass
-class _Unchecked:
-    name: str
-    components: list
-    connections: list
-    step_size: float
-    stop_time: float
-    start_time: float
-    algorithm: str
-    order: Optional[tuple]
 
 
 def _parse_ssd(root, members, zf, problems) -> dict:
@@ -650,23 +426,41 @@ def _parse_ssd(root, members, zf, problems) -> dict:
 
 
 def _parse_system(system, members, zf, problems, out):
+    """Components and connections of the one ssd:System, read by fmpy (``fmpy.ssp.ssd.handle_system``).
+
+    fmpy reads the components (name, source, type, connectors' names and kinds, inline parameter sets) and
+    the connections; what it does not read comes from the element tree: the connectors' types, a component's
+    declared interface, elements and connection children it skips. Parameter files (``source`` of a
+    ParameterBinding) are read here with the same protections as the SSD and put inline first, parameter
+    mappings and signal dictionaries are ignored, so fmpy never opens a file itself.
+    """
+    from fmpy.ssp.ssd import Component as FmpyComponent
+    from fmpy.ssp.ssd import handle_system
+
     elements = system.find(_t(SSD_NS, "Elements"))
-    comps = elements.findall(_t(SSD_NS, "Component")) if elements is not None else []
-    if elements is not None:
-        for el in elements:
-            if el.tag != _t(SSD_NS, "Component"):
-                problems.append(f"System {system.get('name')!r}: element {el.tag!r} (name {el.get('name')!r}) "
-                                f"is not supported (only ssd:Component; Ecos reads no nested systems)")
+    for el in list(elements if elements is not None else ()):
+        if el.tag != _t(SSD_NS, "Component"):
+            problems.append(f"System {system.get('name')!r}: element {el.tag!r} (name {el.get('name')!r}) "
+                            f"is not supported (only ssd:Component; Ecos reads no nested systems)")
+            elements.remove(el)
+    comp_elements = elements.findall(_t(SSD_NS, "Component")) if elements is not None else []
+    for i, el in enumerate(comp_elements):
+        _inline_parameter_files(el, f"component {el.get('name')!r}" if el.get("name") else f"component #{i}",
+                                members, zf, problems)
+    for tag in ("SignalDictionaries", "Connectors", "ParameterBindings"):  # the system's own: not supported
+        for el in system.findall(_t(SSD_NS, tag)):
+            system.remove(el)
+    parsed = handle_system(system, filename=None)
     seen = set()
-    for i, el in enumerate(comps):
-        name = el.get("name")
+    comps = [c for c in parsed.elements if isinstance(c, FmpyComponent)]
+    for i, (comp, el) in enumerate(zip(comps, comp_elements)):
+        name, source = comp.name, comp.source
         label = f"component {name!r}" if name else f"component #{i}"
         if not name:
             problems.append(f"{label}: attribute name missing")
         elif name in seen:
             problems.append(f"{label}: duplicate name")
         seen.add(name)
-        source = el.get("source")
         source_ok = False
         if not source:
             problems.append(f"{label}: attribute source (the FMU file) missing")
@@ -676,40 +470,41 @@ def _parse_system(system, members, zf, problems, out):
             problems.append(f"{label}: FMU file {source!r} missing from the archive")
         else:
             source_ok = True
-        ctype = el.get("type", "application/x-fmu-sharedlibrary")
+        ctype = comp.type or "application/x-fmu-sharedlibrary"
         if ctype != "application/x-fmu-sharedlibrary":
             problems.append(f"{label}: type {ctype!r} is not supported (only FMUs)")
+        types = {cn.get("name"): [ch.tag.split("}")[1] for ch in cn if ch.tag.startswith("{" + SSC_NS + "}")
+                                  and ch.tag.split("}")[1] in _TYPES + ("Enumeration",)]
+                 for cn in el.iterfind(f"{_t(SSD_NS, 'Connectors')}/{_t(SSD_NS, 'Connector')}")}
         connectors = {}
-        for cn in el.iterfind(f"{_t(SSD_NS, 'Connectors')}/{_t(SSD_NS, 'Connector')}"):
-            cname = cn.get("name")
-            if not cname:
+        for cn in comp.connectors:
+            if not cn.name:
                 problems.append(f"{label}: a connector has no name")
                 continue
-            types = [ch.tag.split("}")[1] for ch in cn if ch.tag.startswith("{" + SSC_NS + "}")
-                     and ch.tag.split("}")[1] in _TYPES + ("Enumeration",)]
-            if not types:
-                problems.append(f"{label}: connector {cname!r} has no type (ssc:Real, ssc:Integer, ssc:Boolean "
+            declared = types.get(cn.name) or []
+            if not declared:
+                problems.append(f"{label}: connector {cn.name!r} has no type (ssc:Real, ssc:Integer, ssc:Boolean "
                                 f"or ssc:String)")
-                vtype = None
-            else:
-                vtype = "Integer" if types[0] == "Enumeration" else types[0]
-            connectors[cname] = (vtype, cn.get("kind"))
-        params = _parse_parameters(el, label, members, zf, problems)
-        out["components"].append({"name": name, "source": source, "source_ok": source_ok,
-                                  "connectors": connectors, "parameters": params})
+            vtype = ("Integer" if declared[0] == "Enumeration" else declared[0]) if declared else None
+            connectors[cn.name] = (vtype, cn.kind)
+        interface = None
+        for ann in el.iterfind(f"{_t(SSD_NS, 'Annotations')}/{_t(SSC_NS, 'Annotation')}"):
+            declared = ann.find(_t(PSB_NS, "Interface")) if ann.get("type") == PSB_ANNOTATION_TYPE else None
+            if declared is not None:
+                interface = declared.get("name")
+        out["components"].append({"name": name, "source": source, "source_ok": source_ok, "connectors": connectors,
+                                  "parameters": _parameters(comp, label, problems), "interface": interface})
     by_name = {c["name"]: c for c in out["components"] if c["name"]}
-    conns = system.find(_t(SSD_NS, "Connections"))
-    for el in (conns.findall(_t(SSD_NS, "Connection")) if conns is not None else []):
-        a = {k: el.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")}
+    conn_elements = system.findall(f"{_t(SSD_NS, 'Connections')}/{_t(SSD_NS, 'Connection')}")
+    for con, el in zip(parsed.connections, conn_elements):
+        a = {k: getattr(con, k) for k in ("startElement", "startConnector", "endElement", "endConnector")}
         label = (f"connection {a['startElement']}.{a['startConnector']} -> "
                  f"{a['endElement']}.{a['endConnector']}")
-        bad = False
-        for k, v in a.items():
-            if not v:
-                problems.append(f"{label}: attribute {k} missing (connections to the system's own connectors "
-                                f"are not supported)")
-                bad = True
-        if bad:
+        missing = [k for k, v in a.items() if not v]
+        for k in missing:
+            problems.append(f"{label}: attribute {k} missing (connections to the system's own connectors "
+                            f"are not supported)")
+        if missing:
             continue
         for ch in el:
             problems.append(f"{label}: {ch.tag.split('}')[-1]} is not supported (connections are plain "
@@ -720,59 +515,63 @@ def _parse_system(system, members, zf, problems, out):
                 problems.append(f"{label}: unknown component {a[comp_key]!r}")
             elif a[conn_key] not in comp["connectors"]:
                 problems.append(f"{label}: component {a[comp_key]!r} declares no connector {a[conn_key]!r}")
-        s, e = by_name.get(a["startElement"]), by_name.get(a["endElement"])
-        if s and e and a["startConnector"] in s["connectors"] and a["endConnector"] in e["connectors"]:
-            ts, te = s["connectors"][a["startConnector"]][0], e["connectors"][a["endConnector"]][0]
+        s_, e_ = by_name.get(a["startElement"]), by_name.get(a["endElement"])
+        if s_ and e_ and a["startConnector"] in s_["connectors"] and a["endConnector"] in e_["connectors"]:
+            ts, te = s_["connectors"][a["startConnector"]][0], e_["connectors"][a["endConnector"]][0]
             if ts and te and ts != te:
                 problems.append(f"{label}: connector types differ ({ts} -> {te})")
         out["connections"].append(Connection(a["startElement"], a["startConnector"], a["endElement"],
                                              a["endConnector"]))
 
 
-def _parse_parameters(el, label, members, zf, problems) -> dict:
-    params = {}
+def _inline_parameter_files(el, label, members, zf, problems):
+    """Put each ParameterBinding's parameter file inline (read safely here); drop parameter mappings."""
     for b in el.iterfind(f"{_t(SSD_NS, 'ParameterBindings')}/{_t(SSD_NS, 'ParameterBinding')}"):
-        sets = []
-        src = b.get("source")
-        if src:
-            if not _safe_member(src) or src not in members:
-                problems.append(f"{label}: parameter file {src!r} missing from the archive")
-            else:
-                try:
-                    sets.append((ET.fromstring(zf.read(src)), src))
-                except ET.ParseError as exc:
-                    problems.append(f"{label}: malformed XML in parameter file {src!r}: {exc}")
-        for pv in b.findall(_t(SSD_NS, "ParameterValues")):
-            sets += [(ps, "inline ParameterValues") for ps in pv.findall(_t(SSV_NS, "ParameterSet"))]
-        for ps, origin in sets:
-            if ps.tag != _t(SSV_NS, "ParameterSet"):
-                problems.append(f"{label}: {origin} holds {ps.tag!r}, expected ssv:ParameterSet")
+        for mapping in b.findall(_t(SSD_NS, "ParameterMapping")):
+            b.remove(mapping)
+        src = b.attrib.pop("source", None)
+        if not src:
+            continue
+        if not _safe_member(src) or src not in members:
+            problems.append(f"{label}: parameter file {src!r} missing from the archive")
+            continue
+        try:
+            ps = _parse_member(zf, src)
+        except SystemDescriptionError as exc:
+            problems.extend(f"{label}: {p}" for p in exc.problems)
+            continue
+        if ps.tag != _t(SSV_NS, "ParameterSet"):
+            problems.append(f"{label}: parameter file {src!r} holds {ps.tag!r}, expected ssv:ParameterSet")
+            continue
+        ET.SubElement(b, _t(SSD_NS, "ParameterValues")).append(ps)
+
+
+def _parameters(comp, label, problems) -> dict:
+    """The start values of the parameter set named :data:`PARAMETER_SET` of an fmpy component."""
+    params = {}
+    for binding in comp.parameterBindings:
+        for ps in binding.parameterValues:
+            if ps.name != PARAMETER_SET:
+                problems.append(f"{label}: parameter set {ps.name!r} is not named {PARAMETER_SET!r}, the only "
+                                f"set applied")
                 continue
-            if ps.get("name") != PARAMETER_SET:
-                problems.append(f"{label}: parameter set {ps.get('name')!r} ({origin}) is not named "
-                                f"{PARAMETER_SET!r}, the only set applied")
-                continue
-            for p in ps.iterfind(f"{_t(SSV_NS, 'Parameters')}/{_t(SSV_NS, 'Parameter')}"):
-                pname = p.get("name")
-                if not pname:
-                    problems.append(f"{label}: a parameter ({origin}) has no name")
+            for p in ps.parameters:
+                if not p.name:
+                    problems.append(f"{label}: a parameter has no name")
                     continue
-                typed = [ch for ch in p if ch.tag in {_t(SSV_NS, t) for t in _TYPES + ("Enumeration",)}]
-                if len(typed) != 1:
-                    problems.append(f"{label}: parameter {pname!r} needs exactly one ssv:Real/Integer/Boolean/"
-                                    f"String value, found {len(typed)}")
+                if p.type not in _TYPES + ("Enumeration",):
+                    problems.append(f"{label}: parameter {p.name!r} needs an ssv:Real/Integer/Boolean/String value"
+                                    + (f", found ssv:{p.type}" if p.type else ""))
                     continue
-                vtype = typed[0].tag.split("}")[1]
-                vtype = "Integer" if vtype == "Enumeration" else vtype
+                vtype = "Integer" if p.type == "Enumeration" else p.type
                 try:
-                    value = _parse_value(vtype, typed[0].get("value"))
+                    value = _parse_value(vtype, p.value)
                 except ValueError as exc:
-                    problems.append(f"{label}: parameter {pname!r}: bad {vtype} value "
-                                    f"{typed[0].get('value')!r} ({exc})")
+                    problems.append(f"{label}: parameter {p.name!r}: bad {vtype} value {p.value!r} ({exc})")
                     continue
-                if pname in params:
-                    problems.append(f"{label}: parameter {pname!r} given more than once")
-                params[pname] = value
+                if p.name in params:
+                    problems.append(f"{label}: parameter {p.name!r} given more than once")
+                params[p.name] = value
     return params
 
 
@@ -818,34 +617,20 @@ def _parse_experiment(exp, problems, out):
         out["order"] = tuple(n for n in names if n)
 
 
-def _check_against_fmus(parsed, extract_dir, problems):
-    cache = {}
+def _connector_problems(parsed, system, unreadable) -> list:
+    """Connectors the FMU does not have or declared with another type than the FMU's variable."""
+    problems = []
     for c in parsed["components"]:
-        if not c["source_ok"]:
+        if not c["name"] or c["name"] in unreadable:
             continue
-        label = f"component {c['name']!r}"
-        fmu = extract_dir / c["source"]
-        if c["source"] not in cache:
-            try:
-                cache[c["source"]] = _fmu_variables(fmu)
-            except Exception as exc:
-                problems.append(f"{label}: cannot read the modelDescription of {c['source']!r}: {exc}")
-                cache[c["source"]] = None
-        vs = cache[c["source"]]
-        if vs is None:
+        try:
+            vs = fmu_variables(system.component(c["name"]).fmu_path)
+        except Exception:  # unreadable: check_system names it
             continue
         for cname, (vtype, _kind) in c["connectors"].items():
             if cname not in vs:
-                problems.append(f"{label}: connector {cname!r} is not a variable of {c['source']}")
+                problems.append(f"component {c['name']!r}: connector {cname!r} is not a variable of {c['source']}")
             elif vtype and vs[cname][0] != vtype:
-                problems.append(f"{label}: connector {cname!r} is declared {vtype}, the FMU variable is "
-                                f"{vs[cname][0]}")
-        for pname, value in c["parameters"].items():
-            if pname not in vs:
-                problems.append(f"{label}: parameter {pname!r} is not a variable of {c['source']}")
-            elif vs[pname][1] not in _SETTABLE:
-                problems.append(f"{label}: parameter {pname!r} has causality {vs[pname][1]!r}; only "
-                                f"{' and '.join(_SETTABLE)} variables take start values")
-            elif _value_type(value) != vs[pname][0] and not (vs[pname][0] == "Real" and isinstance(value, int)):
-                problems.append(f"{label}: parameter {pname!r} is given as {_value_type(value)}, the FMU "
-                                f"variable is {vs[pname][0]}")
+                problems.append(f"component {c['name']!r}: connector {cname!r} is declared {vtype}, the FMU "
+                                f"variable is {vs[cname][0]}")
+    return problems

@@ -947,8 +947,8 @@ def _vehicle_overrides(preset, veh) -> str:
 
 
 def _run_cosim(spec, inputs, opts, bundle):
-    from bogie.cosim.master import CoSimulationError, Master
-    from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario
+    from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, run_system
+    from bogie_core.errors import CoSimulationError
 
     preset, _, veh, inp = _split(inputs)
     overrides = _vehicle_overrides(preset, veh)
@@ -972,7 +972,7 @@ def _run_cosim(spec, inputs, opts, bundle):
     error = None
     try:
         try:
-            summary = Master(system, out_dir, output_interval=opts["output_interval"], progress=False).run().summary
+            summary = run_system(system, out_dir, output_interval=opts["output_interval"], progress=False).summary
         except CoSimulationError as exc:
             error = f"CoSimulationError: {exc}"
             sp = out_dir / "summary.json"

@@ -1,0 +1,50 @@
+"""The scenario layer (bogie.cosim.scenarios) without FMI tools: the track takes the vehicle's geometry.
+
+Issue 7: the track FMU has its own ``a`` and ``l0``; the scenario layer must pass it the vehicle's (after the
+overrides), and a system whose track disagrees with its vehicle is refused with an error naming the parameter.
+"""
+import pytest
+
+from bogie.cosim.scenarios import geometry_problems, standard_system, vehicle_summary
+from bogie_core.errors import SystemDescriptionError
+
+
+def test_track_gets_the_vehicle_geometry_after_the_overrides(tmp_path):
+    system = standard_system(tmp_path, overrides="a=1.3;l0=9.1", stop_time=1.0)
+    track = system.component("track").parameters
+    assert (track["a"], track["l0"]) == (1.3, 9.1)
+    assert standard_system(tmp_path, stop_time=1.0).component("track").parameters["a"] == 1.25  # model-2-set-2
+
+
+def test_a_track_with_another_geometry_is_refused_by_name(tmp_path):
+    with pytest.raises(SystemDescriptionError) as err:
+        standard_system(tmp_path, overrides="a=1.3", track_extra={"a": 1.25}, stop_time=1.0)
+    assert "track parameter a = 1.25 m differs from a = 1.3 m of vehicle 'vehicle'" in str(err.value)
+    assert len(err.value.problems) == 1
+
+
+def test_geometry_check_follows_the_interfaces_not_the_names(tmp_path):
+    from dataclasses import replace
+
+    system = standard_system(tmp_path, stop_time=1.0)
+    renamed = {"track": "rails", "vehicle": "coach", "controller": "brain"}
+    comps = tuple(replace(c, name=renamed[c.name], parameters={**c.parameters, "l0": 8.0}
+                          if c.name == "track" else c.parameters) for c in system.components)
+    conns = [(renamed[c.start_component], c.start_variable, renamed[c.end_component], c.end_variable)
+             for c in system.connections]
+    bad = replace(system, components=comps, connections=conns, order=None)
+    problems = geometry_problems(bad)   # interfaces declared on the components
+    assert len(problems) == 1 and "component 'rails': track parameter l0 = 8.0 m" in problems[0]
+
+
+def test_vehicle_summary_in_mm_and_mrad_by_interface():
+    # the master reports SI maxima and integer changes by variable name; the scenario layer converts and sorts
+    summary = {"max_abs": {"coach.lateral_displacement_w1": 0.004, "coach.lateral_displacement_w3": 0.006,
+                           "coach.attack_angle_w2": 0.0021, "rails.curvature_w1": 0.5},
+               "changes": [{"time_s": 1.0, "variable": "brain.mode_TL", "from": 0, "to": 1},
+                           {"time_s": 1.2, "variable": "coach.jointB_state_L1", "from": 2, "to": 0}]}
+    out = vehicle_summary(summary, {"coach": "vehicle", "brain": "controller", "rails": "track"})
+    assert out["max_abs_lateral_displacement_mm"] == pytest.approx(6.0, rel=1e-15)
+    assert out["max_abs_attack_angle_mrad"] == pytest.approx(2.1, rel=1e-15)
+    assert [c["variable"] for c in out["mode_changes"]] == ["brain.mode_TL"]
+    assert [c["variable"] for c in out["joint_b_changes"]] == ["coach.jointB_state_L1"]
