@@ -1,18 +1,12 @@
 """FMU ``ControllerAlwaysFree``: perfect-steering vehicle, joint B always commanded free.
 
-A thin pythonfmu 0.7.0 slave: the logic is in :mod:`controller_fmu.slave_base`,
-the step function is :func:`controller_fmu.controllers.always_free`. Build it with
-``bogie.cosim.build.build_fmu("ControllerAlwaysFree", dest)``.
-
-The script imports ``slave_base`` as a module (not the base class), so this is the
-only Fmi2Slave class in its namespace: pythonfmu picks the model class as the
-deepest Fmi2Slave subclass among the script's members.
+The step function is :func:`controller_fmu.controllers.always_free`; the FMU plumbing is
+:class:`controller_fmu.slave_base.ControllerSlave` (build:
+``bogie.cosim.build.build_fmu("ControllerAlwaysFree", dest)``).
 """
-from controller_fmu import slave_base as _slave_base
-from controller_fmu.controllers import ALWAYS_FREE as _CONTROLLER
+from controller_fmu.controllers import ALWAYS_FREE
+from controller_fmu.slave_base import ControllerSlave
 
 
-class ControllerAlwaysFree(_slave_base.ControllerSlave):
-    """Controller FMU: always free (the contract's parameters only)."""
-
-    controller = _CONTROLLER
+class ControllerAlwaysFree(ControllerSlave):
+    controller = ALWAYS_FREE

@@ -396,16 +396,8 @@ class Master:
                                     f"(FMI status {getattr(exc, 'status', '?')}): {said}") from None
 
     def _do_step(self, inst, t, h):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            inst.fmu.fmi2DoStep(inst.fmu.component, t, h, 1)
-        except FMICallException as exc:
-            if getattr(exc, "status", None) == 4:
-                inst.fatal = True
-            said = " | ".join(inst.messages[-5:]) or "no message"
-            raise CoSimulationError(f"component {inst.name} failed in fmi2DoStep at t = {t:.6g} s "
-                                    f"(FMI status {getattr(exc, 'status', '?')}): {said}") from None
+        fmu = inst.fmu
+        self._call(inst, "fmi2DoStep", t, lambda: fmu.fmi2DoStep(fmu.component, t, h, 1))
 
     def _get_outputs(self, exchange, insts):
         for inst in insts:
