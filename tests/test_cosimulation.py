@@ -390,7 +390,7 @@ def test_input_range_check_names_every_culprit():
 def test_contracts_are_checked_by_interface_whatever_the_name(fmu_dir, built_fmus):
     # Issue 7: the contract check was keyed by instance name (INTERFACES.get(comp.name)), so a controller
     # instance named otherwise was never checked. Declared interface: a track FMU in a controller named "brain"
-    # has every controller variable missing; undeclared: the curve-detection FMU under any name is matched to
+    # has every controller variable missing or mistyped; undeclared: the curve-detection FMU under any name is matched to
     # the controller interface and passes.
     from bogie.cosim.system import component_interfaces
 
@@ -406,8 +406,10 @@ def test_contracts_are_checked_by_interface_whatever_the_name(fmu_dir, built_fmu
 
     wrong = renamed(base, built_fmus["BogieTrack"], "controller")
     problems = check_system(wrong)
-    missing = [p for p in problems if "of the controller interface" in p]
-    assert len(missing) == 27 and all(p.startswith("component 'brain'") for p in missing)
+    from bogie_core.contracts import CONTROLLER
+
+    named = [p for p in problems if "the controller interface" in p]  # missing, or curvature_preview an output
+    assert len(named) == len(CONTROLLER) and all(p.startswith("component 'brain'") for p in named)
     right = renamed(base, built_fmus["ControllerCurveDetection"], None)
     assert component_interfaces(right)["brain"] == "controller"
     assert check_system(right) == []
