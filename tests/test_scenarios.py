@@ -48,3 +48,31 @@ def test_vehicle_summary_in_mm_and_mrad_by_interface():
     assert out["max_abs_attack_angle_mrad"] == pytest.approx(2.1, rel=1e-15)
     assert [c["variable"] for c in out["mode_changes"]] == ["brain.mode_TL"]
     assert [c["variable"] for c in out["joint_b_changes"]] == ["coach.jointB_state_L1"]
+
+
+@pytest.mark.fmi
+def test_run_with_set_a_has_matched_geometry_and_a_mismatched_ssp_is_refused(fmu_dir, tmp_path, capsys):
+    # Issue 7: `bogie run --set a=...` ran with the track's own a = 1.25 m. Now the exported system carries the
+    # vehicle's a to the track, and an SSP whose track disagrees with its vehicle is refused naming the parameter
+    # (exit status 2, nothing run).
+    import zipfile
+
+    from bogie.cli import main
+    from bogie.cosim.ssp import SSD_FILE, read_ssp
+
+    ssp = tmp_path / "a.ssp"
+    assert main(["export-ssp", "--fmu-dir", str(fmu_dir), "--set", "a=1.3", "--stop-time", "0.2",
+                 "--out", str(ssp)]) in (0, None)
+    assert read_ssp(ssp, tmp_path / "x").component("track").parameters["a"] == 1.3
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == SSD_FILE:
+                data = data.replace(b'name="a"><ssv:Real value="1.3"/>', b'name="a"><ssv:Real value="1.25"/>')
+            zout.writestr(item, data)
+    capsys.readouterr()
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-progress", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "track parameter a = 1.25 m differs from a = 1.3 m of vehicle 'vehicle'" in err
+    assert not (tmp_path / "out" / "results.csv").exists()
