@@ -596,7 +596,7 @@ def test_fmu_runs_outside_the_checkout(controller_fmus, tmp_path):
 @pytest.mark.fmi
 def test_fmus_survive_many_instantiations_in_one_process(controller_fmus, tmp_path):
     # pythonfmu 0.7.0 releases a reference to the script module's namespace on every fmi2Instantiate
-    # (slave_base._keep_script_globals_alive); without the compensation the 2nd instantiation segfaulted.
+    # (bogie_core.slave_kit.ContractSlave.__init_subclass__); without the compensation the 2nd instantiation segfaulted.
     # A crash would kill pytest, so this runs in a subprocess.
     script = textwrap.dedent(f"""
         import gc

@@ -351,8 +351,20 @@ def read_ssp(path, extract_dir, *, require_ecos_prefixes: bool = True) -> System
         nested systems, parameter files that are missing), a connection to an
         unknown component or to an undeclared connector, a connector the FMU
         does not have or whose type differs from the FMU's, missing or bad
-        start/stop time and step size, a bad algorithm or order.  The FMUs
-        extracted before the error are removed again.
+        start/stop time and step size, a bad algorithm or order, and every
+        problem of :func:`~bogie.cosim.system.check_system` (an FMU against its
+        interface contract, parameters, connections). Hostile files are refused:
+        a document type declaration (no entity is expanded or loaded), an SSD or
+        parameter file beyond :data:`MAX_XML_BYTES`, a source outside the
+        archive. The FMUs extracted before the error are removed again.
+
+    Notes
+    -----
+    The components, their connectors, inline parameter sets and the connections
+    are read by fmpy (``fmpy.ssp.ssd.handle_system``) from the element tree
+    parsed here; fmpy 0.3 does not read the connectors' types, the
+    DefaultExperiment, annotations or elements it does not know, so those come
+    from the tree directly.
     """
     path = Path(path)
     where = str(path)
