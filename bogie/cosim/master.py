@@ -40,7 +40,6 @@ from bogie_core.errors import CoSimulationError, SystemDescriptionError
 
 __all__ = ["Master", "RunResult", "check_system", "CoSimulationError"]
 
-_TYPES = ("Real", "Integer", "Boolean")
 
 
 # ------------------------------------------------------------------------------------- runtime
