@@ -103,3 +103,39 @@ def test_contract_order_is_the_value_reference_order():
     for cls, contract in ((BogieVehicle, VEHICLE), (BogieTrack, TRACK)):
         s = cls(instance_name="x", resources=str(ROOT))
         assert [v.name for v in s.vars.values()] == [v.name for v in contract]
+
+
+@pytest.mark.fmi
+def test_many_instantiations_in_one_process(built_fmus, tmp_path):
+    # pythonfmu 0.7.0 drops one reference to the slave script's namespace per fmi2Instantiate; the kit's
+    # __init_subclass__ keeps one per execution of the class statement. A script defining no method (the no-op
+    # benchmark FMU) has nothing else holding its namespace: with the kit's line disabled it segfaulted at the
+    # 2nd instantiation (checked). In a subprocess: a crash must not take pytest down.
+    import subprocess
+    import sys
+    import textwrap
+
+    from pythonfmu.builder import FmuBuilder
+
+    noop = FmuBuilder.build_FMU(ROOT / "benchmarks" / "noop" / "noop_vehicle_slave.py", dest=tmp_path,
+                                project_files=[ROOT / "bogie_core"])
+    paths = [str(noop), str(built_fmus["BogieTrack"]), str(built_fmus["BogieVehicle"])]
+    script = textwrap.dedent(f"""
+        import gc
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        for path in {paths!r}:
+            md = read_model_description(path)
+            d = extract(path)
+            for i in range(20):
+                s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=f"i{{i}}")
+                s.instantiate(); s.setupExperiment(startTime=0.0)
+                s.enterInitializationMode(); s.exitInitializationMode(); s.doStep(0.0, 0.01)
+                s.terminate(); s.freeInstance()
+                gc.collect()
+        print("done")
+    """)
+    res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    assert res.stdout.strip().endswith("done")
