@@ -117,12 +117,24 @@ SCENARIOS = {"default": default_scenario}
 
 
 def with_controller(system, controller_path):
-    """The same system with another controller FMU in the controller's place (the swap the users do)."""
+    """The same system with another controller FMU in the controller's place (the swap the users do).
+
+    The controller is the component with the controller interface (declared or matched), else the one named
+    ``controller``.
+
+    Raises
+    ------
+    SystemDescriptionError
+        When the system has no controller.
+    """
     from bogie.cosim.system import component_interfaces
 
     interfaces = component_interfaces(system)
-    comps = tuple(replace(c, fmu_path=str(controller_path), interface="controller")
-                  if interfaces.get(c.name) == "controller" or c.name == "controller" else c
+    targets = ({n for n, i in interfaces.items() if i == "controller"}
+               or {c.name for c in system.components if c.name == "controller"})
+    if not targets:
+        raise SystemDescriptionError([f"system {system.name!r} has no controller component to replace"])
+    comps = tuple(replace(c, fmu_path=str(controller_path), interface="controller") if c.name in targets else c
                   for c in system.components)
     return replace(system, components=comps)
 
