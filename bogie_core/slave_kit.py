@@ -45,7 +45,7 @@ from pythonfmu import (
 )
 from pythonfmu.enums import Fmi2Status
 
-from bogie_core.errors import ParameterError
+from bogie_core.errors import BogieError, ParameterError
 
 __all__ = ["ContractSlave", "Slot", "guard_library_exit"]
 
@@ -250,6 +250,8 @@ class ContractSlave(Fmi2Slave):
             self.failure = None
         except ParameterError as exc:
             self.fail("invalid parameters: " + "; ".join(exc.problems))
+        except BogieError as exc:  # e.g. an unknown preset or parameter name: our message
+            self.fail(f"invalid parameters: {exc}")
         except Exception as exc:
             self.fail(f"initialisation failed: {exc!r}")
 
