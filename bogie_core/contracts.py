@@ -19,7 +19,8 @@ __all__ = [
     "Variable", "VEHICLE", "TRACK", "CONTROLLER", "INTERFACES", "LEVER_SLOTS", "BODIES_WITH_FRAMES",
     "JOINT_B_FREE", "JOINT_B_RESTORING", "JOINT_B_LOCKED", "COMMAND_FREE", "COMMAND_LOCK",
     "MODE_CONVENTIONAL", "MODE_PERFECT_STEERING", "MODE_RESTORING", "default_connections", "by_name",
-    "interface_table_markdown",
+    "interface_table_markdown", "ROUTE_CHOICES", "IRREGULARITY_CHOICES", "PRESET_CHOICES", "CHOICE_NUMBERS",
+    "resolve_choice", "choice_parameters",
 ]
 
 from bogie_core.names import (
@@ -56,6 +57,9 @@ class Variable:
     description : str
     start : object
         Start value (parameters and inputs).
+    choices : tuple of str
+        For an Integer choice parameter: the names its values 1, 2, ... stand for (0 = take the string
+        parameter of the same choice, see :data:`CHOICE_NUMBERS`).
     """
 
     name: str
@@ -64,6 +68,7 @@ class Variable:
     unit: str
     description: str
     start: object = None
+    choices: tuple = ()
 
     @property
     def full_description(self) -> str:
@@ -73,6 +78,70 @@ class Variable:
 
 def _p(name, type_, unit, description, start):
     return Variable(name, type_, "parameter", unit, description, start)
+
+
+# ---------------------------------------------------------------------------------- choice parameters
+# The choices that are strings (route, irregularities, preset) are also Integer parameters, so that tools that
+# cannot set String variables (fmpy's simulate_ssp, many FMI importers) can choose them. The numbering is part of
+# the interface: new names are appended, never inserted. (tests/test_exchange.py checks these lists against the
+# routes, irregularity sources and presets the FMUs know.)
+#: route_number 1, 2, ... (track_fmu.routes.ROUTES)
+ROUTE_CHOICES = ("default", "thesis-transition", "reverse-curves")
+#: irregularities_number 1, 2, ... (track_fmu.irregularities.SOURCES after "none")
+IRREGULARITY_CHOICES = ("none", "thesis", "fra1", "fra2", "fra3", "fra4", "fra5", "fra6")
+#: preset_number 1, 2, ... (vehicle_fmu.parameters.PRESETS)
+PRESET_CHOICES = ("conventional", "appendix-a", "model-1-set-1", "model-1-set-2", "model-2-set-1", "model-2-set-2")
+#: string parameter -> its Integer choice parameter
+CHOICE_NUMBERS = {"route": "route_number", "irregularities": "irregularities_number", "preset": "preset_number"}
+
+
+def _choice(string_name, choices, what):
+    listed = ", ".join(f"{k} {n}" for k, n in enumerate(choices, 1))
+    return Variable(CHOICE_NUMBERS[string_name], "Integer", "parameter", "",
+                    f"{what} by number, taking precedence over {string_name} when > 0: {listed}; "
+                    f"0 takes the string parameter {string_name}", 0, tuple(choices))
+
+
+def resolve_choice(values: dict, string_name: str, interface) -> tuple:
+    """The chosen name of a choice: the Integer choice parameter when > 0, else the string parameter.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter values by name (the string parameter and, if present, its number).
+    string_name : str
+        A key of :data:`CHOICE_NUMBERS`.
+    interface : tuple of Variable
+        The FMU's contract (holds the choices).
+
+    Returns
+    -------
+    (str or None, str or None)
+        The chosen name, and a problem message (the name is None then).
+    """
+    number_name = CHOICE_NUMBERS[string_name]
+    number = values.get(number_name, 0)
+    if isinstance(number, bool) or not isinstance(number, int):
+        return None, f"parameter {number_name}: must be an integer, got {number!r}"
+    if number == 0:
+        return values[string_name], None
+    choices = by_name(interface)[number_name].choices
+    if not 1 <= number <= len(choices):
+        return None, f"parameter {number_name}: must be 0..{len(choices)}, got {number}"
+    return choices[number - 1], None
+
+
+def choice_parameters(string_name: str, value: str, interface) -> dict:
+    """``{number parameter: k}`` when ``value`` is the k-th named choice, else ``{string_name: value}``.
+
+    A system description built with this carries no String parameter for a named choice (fmpy's
+    ``simulate_ssp`` and many importers cannot set Strings); a JSON route stays a string.
+    """
+    number_name = CHOICE_NUMBERS[string_name]
+    choices = by_name(interface)[number_name].choices
+    if value in choices:
+        return {number_name: choices.index(value) + 1}
+    return {string_name: value}
 
 
 def _i(name, unit, description, start=0.0, type_="Real"):
@@ -99,6 +168,8 @@ TRACK = tuple(
         _p("min_wavelength", "Real", "m", "shortest irregularity wavelength synthesised", 1.5),
         _p("max_wavelength", "Real", "m", "longest irregularity wavelength synthesised", 300.0),
         _p("g", "Real", "m/s^2", "gravity for the cant deficiency", 9.81),
+        _choice("route", ROUTE_CHOICES, "route"),
+        _choice("irregularities", IRREGULARITY_CHOICES, "track irregularity PSD"),
         _o("distance", "m", "arc length of the carbody centre"),
         _o("curvature", "1/m", "track curvature at the carbody centre (+ = left-hand curve)"),
         _o("curvature_preview", "1/m", "track curvature preview_distance ahead of the leading wheelset"),
@@ -131,6 +202,7 @@ VEHICLE = tuple(
            "(cored-pin clearance, Fig. 7.6)", 0.5e-3),
         _p("divergence_limit", "Real", "m", "|wheelset lateral displacement| beyond which the run stops as unstable",
            0.05),
+        _choice("preset", PRESET_CHOICES, "parameter preset"),
     ]
     + [_i(f"curvature_{w}", "1/m", f"track curvature at wheelset {w[1]}") for w in WHEELSETS]
     + [_i("cant_deficiency", "rad", "cant deficiency acting on every body")]

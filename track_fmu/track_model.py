@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 
-from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK
+from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK, resolve_choice
 from bogie_core.errors import ParameterError
 
 WHEELSETS = ("w1", "w2", "w3", "w4")
@@ -150,12 +150,19 @@ class TrackModel:
             problems.append(f"start time must be finite, got {start_time!r}")
         if stop_time is not None and not (_finite(stop_time) and stop_time >= start_time):
             stop_time = None  # a bogus stop time only disables the eager tabulation
+        chosen = dict(p)  # the string choices as named by their number parameters (contracts.CHOICE_NUMBERS)
+        for name in ("route", "irregularities"):
+            chosen[name], problem = resolve_choice(p, name, TRACK)
+            if problem:
+                problems.append(problem)
+        self.chosen = chosen
         try:
-            self.route = parse_route(p["route"])
+            self.route = parse_route(chosen["route"]) if chosen["route"] is not None else None
         except ParameterError as exc:
             problems.extend(exc.problems)
             self.route = None
-        self.irregularities = self._build_irregularities(p, problems)
+        self.irregularities = (self._build_irregularities(chosen, problems)
+                               if chosen["irregularities"] is not None else None)
         if problems:
             raise ParameterError(problems)
 
@@ -217,6 +224,32 @@ class TrackModel:
         """Arc length of the carbody centre at time t [m] (from t, never summed)."""
         return self.start_distance + self.speed * t
 
+    def grid_steps_ahead(self, t_first: float, h: float, n_max: int) -> int:
+        """How many grid times t_first + j*h (j = 0, 1, ...) are worth tabulating at once.
+
+        At most ``n_max``, and no further than the stop time (when known) or, without one, than the time the
+        carbody reaches the route's end: a large step (0.1 s) must not tabulate far past the run.
+
+        Parameters
+        ----------
+        t_first : float
+            First grid time [s].
+        h : float
+            Grid step [s] (> 0).
+        n_max : int
+
+        Returns
+        -------
+        int
+            Between 1 and ``n_max``.
+        """
+        if self.stop_time is not None:
+            t_last = self.stop_time
+        else:
+            t_last = self.start_time + (self.route.length - self.start_distance) / self.speed
+        n = int(math.floor((t_last - t_first) / h * (1.0 + 1e-12) + 1e-9)) + 1
+        return max(1, min(int(n_max), n))
+
     def outputs_batch(self, times) -> dict:
         """Every TRACK output at many times at once: {name: ndarray}. Same values as :meth:`outputs`."""
         import numpy as np
@@ -272,7 +305,7 @@ class TrackModel:
         return {k: float(a[0]) for k, a in self.outputs_batch([t]).items()}
 
     def describe(self) -> str:
-        p = self.params
+        p = self.chosen
         irr = ("none" if self.irregularities is None else
                f"{p['irregularities']} seed {p['seed']} x{p['irregularity_scale']:g}, wavelengths "
                f"{p['min_wavelength']:g}..{p['max_wavelength']:g} m, {len(self.irregularities.chunks)} "

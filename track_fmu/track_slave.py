@@ -154,7 +154,8 @@ class BogieTrack(Fmi2Slave):
         self._publish(start_time)
         log_info(self, f"{self.instance_name}: {model.describe()}")
 
-    _BATCH = 2000  # steps tabulated at once on the communication grid
+    _BATCH = 2000  # at most this many steps tabulated at once on the communication grid
+    _GRID_TOLERANCE = 1e-9  # of the step: hosts step with h = t_next - t, which jitters in the last bits
 
     def _publish(self, t):
         self._store.values.update(self._model.outputs(t))
@@ -163,18 +164,32 @@ class BogieTrack(Fmi2Slave):
     def _publish_step(self, current_time, step_size):
         """Outputs at the end of the step, on the grid t = start + k*h (never current_time + h summed).
 
-        The outputs are computed in batches of _BATCH steps of the same size; a value depends only on its
-        grid time, so a restored state reproduces the run bit for bit.
+        The outputs are computed in batches of up to _BATCH grid times, bounded by the stop time and the
+        route's end (TrackModel.grid_steps_ahead); a value depends only on its grid time, so a restored state
+        reproduces the run bit for bit. The step size is never compared exactly: a step whose end lies within
+        _GRID_TOLERANCE steps of the current grid uses it; an end off every grid is evaluated on its own.
         """
-        k = round((current_time - self._start_time) / step_size) + 1
+        t_end = current_time + step_size
         cache = getattr(self, "_cache", None)
-        if cache is None or cache["h"] != step_size or not (cache["k0"] <= k < cache["k0"] + cache["n"]):
-            ks = k + np.arange(self._BATCH)
-            batch = self._model.outputs_batch(self._start_time + ks * step_size)
-            cache = self._cache = {"h": step_size, "k0": k, "n": self._BATCH, "names": list(batch),
-                                   "rows": np.column_stack(list(batch.values()))}
-        self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
-        self._time = self._start_time + k * step_size
+        if cache is not None:
+            h = cache["h"]
+            k = round((t_end - self._start_time) / h)
+            if (abs(self._start_time + k * h - t_end) <= self._GRID_TOLERANCE * h
+                    and cache["k0"] <= k < cache["k0"] + cache["n"]):
+                self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
+                self._time = self._start_time + k * h
+                return
+        h = float(step_size)
+        k = round((t_end - self._start_time) / h)
+        if abs(self._start_time + k * h - t_end) > self._GRID_TOLERANCE * h:  # not on this step's grid
+            self._publish(t_end)
+            return
+        n = self._model.grid_steps_ahead(self._start_time + k * h, h, self._BATCH)
+        batch = self._model.outputs_batch(self._start_time + (k + np.arange(n)) * h)
+        cache = self._cache = {"h": h, "k0": k, "n": n, "names": list(batch),
+                               "rows": np.column_stack(list(batch.values()))}
+        self._store.values.update(zip(cache["names"], cache["rows"][0].tolist()))
+        self._time = self._start_time + k * h
 
     def _fail(self, message):
         self._model = None

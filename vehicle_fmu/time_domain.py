@@ -19,6 +19,10 @@ Each communication step holds the inputs (zero-order hold) and advances the
 state with the exact discretisation exp(A h) of the linear system of the current
 joint-B configuration (cached per configuration and step size): the creep
 damping 2 f22 / v is far too stiff for explicit small steps at low speed.
+Step sizes within :data:`STEP_SIZE_TOLERANCE` (relative) of one already used
+share its matrices: hosts step with h = t_next - t, whose last bits jitter, and
+a cache keyed on the exact h would rebuild exp(A h) on almost every step (the
+relative error of reusing them is of the order of the jitter, ~1e-12).
 """
 from __future__ import annotations
 
@@ -27,6 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+
+#: relative difference below which two step sizes share their discretisation
+STEP_SIZE_TOLERANCE = 1e-9
 
 from bogie_core.errors import InstabilityError, ParameterError
 
@@ -237,6 +244,7 @@ class VehicleSimulator:
         p = params
         self._points = np.array([p.l_end, p.l0, 0.0, -p.l0, -p.l_end])
         self._cache = {}
+        self._step_sizes = []  # distinct step sizes seen (each within STEP_SIZE_TOLERANCE of only itself)
         # constant force patterns (forces are linear in the inputs)
         self._creep_unit = np.stack([curvature_creep_force(p, np.eye(4)[i]) for i in range(4)], axis=1)  # (17, 4)
         self._cant_unit = cant_deficiency_force(p, 1.0)
@@ -269,7 +277,16 @@ class VehicleSimulator:
         self._rate_inputs = None
 
     # ------------------------------------------------------------------ configuration matrices
+    def _canonical_step(self, h):
+        """The step size already used that ``h`` is within STEP_SIZE_TOLERANCE of, else ``h`` (remembered)."""
+        for known in self._step_sizes:
+            if abs(h - known) <= STEP_SIZE_TOLERANCE * known:
+                return known
+        self._step_sizes.append(h)
+        return h
+
     def _configuration(self, h):
+        h = self._canonical_step(float(h))
         key = ((self.lever_state == LOCKED).tobytes(), h)
         cfg = self._cache.get(key)
         if cfg is not None:

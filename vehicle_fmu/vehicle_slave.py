@@ -6,7 +6,7 @@ import operator
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from bogie_core.contracts import LEVER_SLOTS, VEHICLE
+from bogie_core.contracts import LEVER_SLOTS, VEHICLE, resolve_choice
 from bogie_core.slave_kit import (
     ContractValues,
     guard_library_exit,
@@ -72,7 +72,7 @@ class BogieVehicle(Fmi2Slave):
             from vehicle_fmu.time_domain import lever_slots
 
             v = self.store.values
-            preset = PRESETS.get(v["preset"])
+            preset = PRESETS.get(resolve_choice(v, "preset", VEHICLE)[0])
             if preset is not None:
                 for slot, lever in zip(LEVER_SLOTS, lever_slots(preset.vehicle_type)):
                     v[f"jointB_state_{slot}"] = int(v["initial_joint_b"]) if lever is not None else 0
@@ -92,7 +92,12 @@ class BogieVehicle(Fmi2Slave):
 
         v = self.store.values
         overrides = dict(parse_override(item) for item in v["overrides"].split(";") if item.strip())
-        params = vehicle_parameters(v["preset"], overrides)
+        preset, problem = resolve_choice(v, "preset", VEHICLE)  # preset_number > 0 takes precedence
+        if problem:
+            from bogie_core.errors import ParameterError
+
+            raise ParameterError([problem])
+        params = vehicle_parameters(preset, overrides)
         self.sim = VehicleSimulator(params, v["speed"], v["conicity"], initial_joint_b=v["initial_joint_b"],
                                     lock_tolerance=v["lock_tolerance"], divergence_limit=v["divergence_limit"])
         self.sim.inputs = TrackInputs.from_vector(self._input_vector())  # outputs at t0 see the initial inputs

@@ -5,6 +5,13 @@ script, its own physics package and the interface contracts, so it runs
 outside this checkout (it still needs a host Python with numpy and scipy).
 Every slave script has a unique module name: pythonfmu FMUs share the host's
 interpreter, and two FMUs with the same script name would run one script.
+
+After pythonfmu, :func:`bogie.cosim.model_description.finish_fmu` completes each
+FMU for exchange with other tools (issue 8): units, honest initial values,
+output dependencies and DefaultExperiment in modelDescription.xml from the
+contract, ``documentation/index.html``, a dependency check that says what is
+missing, and the Linux binary patched to load and exit cleanly in hosts that
+are not Python (:mod:`bogie.cosim.fmu_binary`).
 """
 from __future__ import annotations
 
@@ -23,6 +30,30 @@ FMU_SOURCES = {
     "ControllerCurvaturePreview": ("controller_fmu/curvature_preview_slave.py", ("controller_fmu", "bogie_core")),
 }
 CONTROLLERS = tuple(n for n in FMU_SOURCES if n.startswith("Controller"))
+# controller FMU -> name of its controllers.Controller (extra parameters beyond the contract)
+_CONTROLLER_LOGIC = {"ControllerCurveDetection": "CURVE_DETECTION", "ControllerAlwaysLocked": "ALWAYS_LOCKED",
+                     "ControllerAlwaysFree": "ALWAYS_FREE", "ControllerCurvaturePreview": "CURVATURE_PREVIEW"}
+
+
+def fmu_variables(name: str) -> tuple:
+    """Every variable of FMU ``name`` (a key of :data:`FMU_SOURCES`): its contract and extra parameters."""
+    from bogie_core.contracts import CONTROLLER, TRACK, VEHICLE
+
+    if name == "BogieTrack":
+        return TRACK
+    if name == "BogieVehicle":
+        return VEHICLE
+    from controller_fmu import controllers
+
+    return CONTROLLER + getattr(controllers, _CONTROLLER_LOGIC[name]).extra_parameters
+
+
+def default_experiment() -> tuple:
+    """(start, stop, step) of the default scenario [s]: the DefaultExperiment of every FMU."""
+    from bogie.cosim.scenarios import default_scenario
+
+    system = default_scenario()
+    return system.start_time, system.stop_time, system.step_size
 
 
 def build_fmu(name: str, dest: str | Path = DEFAULT_DEST) -> Path:
@@ -38,7 +69,11 @@ def build_fmu(name: str, dest: str | Path = DEFAULT_DEST) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     path = FmuBuilder.build_FMU(ROOT / script, dest=dest, project_files=[ROOT / p for p in packages],
                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    return Path(path)
+    from bogie.cosim.model_description import finish_fmu
+    from fmpy import read_model_description
+
+    description = read_model_description(str(path), validate=False).description or ""
+    return finish_fmu(path, fmu_variables(name), default_experiment(), description)
 
 
 def build_fmus(dest: str | Path = DEFAULT_DEST, names=None) -> dict:

@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
-from bogie_core.contracts import JOINT_B_LOCKED, default_connections
+from bogie_core.contracts import JOINT_B_LOCKED, TRACK, VEHICLE, choice_parameters, default_connections
 
 DEFAULT_SPEED = 80.0 / 3.6  # m/s
 CONTROLLER_FMUS = {
@@ -50,12 +50,15 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         r = route_from_dict(json.loads(route)) if route.lstrip().startswith("{") else get_route(route)
         stop_time = max((r.length - 30.0 - start_distance) / speed, step_size)
     ctrl_path = Path(controller) if (controller not in CONTROLLER_FMUS) else fmu_dir / CONTROLLER_FMUS[controller]
+    # named choices go by their Integer parameters (route_number...): tools that cannot set Strings run the
+    # exported SSP as it is; a JSON route and non-empty overrides stay strings
     track = Component("track", str(fmu_dir / "BogieTrack.fmu"), {
-        "route": route, "irregularities": irregularities, "seed": seed, "speed": speed,
-        "start_distance": start_distance, **(track_extra or {})})
+        **choice_parameters("route", route, TRACK), **choice_parameters("irregularities", irregularities, TRACK),
+        "seed": seed, "speed": speed, "start_distance": start_distance, **(track_extra or {})})
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
-        "preset": preset, "overrides": overrides, "speed": speed, "conicity": conicity,
-        "start_distance": start_distance, "initial_joint_b": initial_joint_b, **(vehicle_extra or {})})
+        **choice_parameters("preset", preset, VEHICLE), **({"overrides": overrides} if overrides else {}),
+        "speed": speed, "conicity": conicity, "start_distance": start_distance, "initial_joint_b": initial_joint_b,
+        **(vehicle_extra or {})})
     ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}))
     conns = [Connection(*c) for c in default_connections()]
     return SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),

@@ -20,8 +20,11 @@ What is written (each choice checked by running the files in Ecos 0.7.2 and libc
   ``init(parameter_set=...)`` names it, G-E2), each typed ``ssv:Real`` /
   ``ssv:Integer`` / ``ssv:Boolean`` / ``ssv:String`` from the FMU's
   modelDescription (Enumeration variables are written as Integer);
-- a connector is declared for every connected variable, with the FMU
-  variable's causality as its kind and its type as ``ssc:<Type>``;
+- a connector is declared for every connected variable and for every key
+  result (:func:`exposed_outputs`), with the FMU variable's causality as its
+  kind, its type as ``ssc:<Type>`` and the FMU variable's unit
+  (:func:`connector_unit`); the units used are defined in ``ssd:Units`` with
+  the base-unit exponents of the FMUs' UnitDefinitions;
 - ``ssd:DefaultExperiment startTime/stopTime`` (ignored by Ecos, G-E3) with two
   annotations: ours (:data:`PSB_ANNOTATION_TYPE`: step size, algorithm,
   Gauss-Seidel order) and OSP's ``osp:FixedStepAlgorithm baseStepSize`` (read by libcosim).
@@ -47,6 +50,7 @@ __all__ = [
     "SystemDescriptionError", "Component", "Connection", "SystemDescription", "write_ssp", "read_ssp",
     "system_problems", "SSD_FILE", "PARAMETER_SET", "ALGORITHMS",
     "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "PSB_NS", "OSP_ANNOTATION_TYPE", "PSB_ANNOTATION_TYPE",
+    "KEY_RESULT_PREFIXES", "exposed_outputs", "fmu_units", "connector_unit", "units_lines",
 ]
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -256,6 +260,58 @@ def _fmu_variables(fmu_path) -> dict:
     return out
 
 
+# ------------------------------------------------------------------ units and key results (issue 8)
+#: outputs every SSD declares as connectors, connected or not: the results people look at in an importer
+KEY_RESULT_PREFIXES = ("lateral_displacement_", "attack_angle_", "flange_margin_", "lever_angle_")
+_BASE_UNIT_EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def exposed_outputs(variables) -> list:
+    """The key-result outputs among ``variables`` ({name: (type, causality)}), in the FMU's order."""
+    return [n for n, (_, causality) in variables.items() if causality == "output" and n.startswith(KEY_RESULT_PREFIXES)]
+
+
+def fmu_units(fmu_path) -> tuple:
+    """({variable: unit}, {unit: {base unit: exponent, "factor":, "offset":}}) of an FMU's Real variables."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path), validate=False)
+    definitions = {}
+    for u in md.unitDefinitions:
+        b = u.baseUnit
+        definitions[u.name] = ({k: getattr(b, k) for k in _BASE_UNIT_EXPONENTS if getattr(b, k)}
+                               | {"factor": b.factor, "offset": b.offset}) if b is not None else {}
+    return {v.name: v.unit for v in md.modelVariables if v.type == "Real" and v.unit}, definitions
+
+
+def connector_unit(units, variable) -> str:
+    """`` unit="..."`` for a connector's ``ssc:Real`` of ``variable``, or "" (``units``: :func:`fmu_units`)."""
+    unit = units[0].get(variable) if units else None
+    return f" unit={quoteattr(unit)}" if unit else ""
+
+
+def units_lines(used, units_by_fmu, indent="  ") -> list:
+    """The ``ssd:Units`` element (lines) defining the units in ``used`` from the FMUs' UnitDefinitions."""
+    definitions = {}
+    for _, defs in units_by_fmu:
+        for name, d in defs.items():
+            definitions.setdefault(name, d)
+    names = sorted(u for u in used if u in definitions)
+    if not names:
+        return []
+    lines = [f"{indent}<ssd:Units>"]
+    for name in names:
+        d = definitions[name]
+        attrs = "".join(f' {k}="{d[k]}"' for k in _BASE_UNIT_EXPONENTS if d.get(k))
+        if d.get("factor", 1.0) != 1.0:
+            attrs += f' factor="{float(d["factor"])!r}"'
+        if d.get("offset", 0.0):
+            attrs += f' offset="{float(d["offset"])!r}"'
+        lines.append(f"{indent}  <ssc:Unit name={quoteattr(name)}><ssc:BaseUnit{attrs}/></ssc:Unit>")
+    lines.append(f"{indent}</ssd:Units>")
+    return lines
+
+
 def _value_problem(vtype, value):
     """None if ``value`` can be written as an ssv value of ``vtype``, else the reason."""
     if vtype == "Real":
@@ -403,6 +459,10 @@ def write_ssp(system: SystemDescription, path) -> Path:
                             f"differs from type {types[1]} of {conn.end_component}.{conn.end_variable}")
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r} (writing {path})")
+    for c in system.components:  # the key results, connected or not
+        for var in exposed_outputs(variables[c.fmu_path]):
+            connectors[c.name].setdefault(var, (variables[c.fmu_path][var][0], "output"))
+    units = {fmu: fmu_units(fmu) for fmu in variables}
 
     # one archive file per distinct FMU; disambiguate equal base names
     sources, used = {}, set()
@@ -417,7 +477,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
         used.add(arc)
         sources[c.fmu_path] = arc
 
-    ssd = _ssd_text(system, sources, connectors, param_types)
+    ssd = _ssd_text(system, sources, connectors, param_types, units)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -428,7 +488,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
     return path
 
 
-def _ssd_text(system, sources, connectors, param_types) -> str:
+def _ssd_text(system, sources, connectors, param_types, units) -> str:
     q = quoteattr
     L = ['<?xml version="1.0" encoding="UTF-8"?>',
          f'<ssd:SystemStructureDescription xmlns:ssd="{SSD_NS}" xmlns:ssc="{SSC_NS}" xmlns:ssv="{SSV_NS}"',
@@ -441,7 +501,8 @@ def _ssd_text(system, sources, connectors, param_types) -> str:
         if connectors[c.name]:
             L.append('        <ssd:Connectors>')
             for var, (vtype, kind) in connectors[c.name].items():
-                L.append(f'          <ssd:Connector name={q(var)} kind="{kind}"><ssc:{vtype}/></ssd:Connector>')
+                unit = connector_unit(units[c.fmu_path], var) if vtype == "Real" else ""
+                L.append(f'          <ssd:Connector name={q(var)} kind="{kind}"><ssc:{vtype}{unit}/></ssd:Connector>')
             L.append('        </ssd:Connectors>')
         if c.parameters:
             L += ['        <ssd:ParameterBindings>',
@@ -467,6 +528,8 @@ def _ssd_text(system, sources, connectors, param_types) -> str:
                      f'endElement={q(c.end_component)} endConnector={q(c.end_variable)}/>')
         L.append('    </ssd:Connections>')
     L.append('  </ssd:System>')
+    L += units_lines({units[c.fmu_path][0].get(v) for c in system.components for v in connectors[c.name]},
+                     [units[c.fmu_path] for c in system.components])
     L += [f'  <ssd:DefaultExperiment startTime="{float(system.start_time)!r}" stopTime="{float(system.stop_time)!r}">',
           '    <ssd:Annotations>',
           f'      <ssc:Annotation type="{PSB_ANNOTATION_TYPE}">',

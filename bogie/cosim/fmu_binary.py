@@ -1,0 +1,177 @@
+"""Post-processing of the pythonfmu 0.7.0 FMU binary (Linux) so that hosts that are not Python run it.
+
+pythonfmu 0.7.0 ships one prebuilt export library (``libpythonfmu-export.so``, copied as
+``binaries/linux64/<model>.so``) with two defects for such hosts (issue 8):
+
+1. It has no ``DT_NEEDED`` on libpython: a C host's ``dlopen`` fails on the first undefined ``Py*``
+   symbol (``_Py_NoneStruct``). :func:`patch_linux_binary` adds ``DT_NEEDED`` on the building Python's
+   shared library (``INSTSONAME``, e.g. ``libpython3.11.so.1.0``) with ``patchelf`` (from PyPI) and a
+   ``RUNPATH`` to that Python's library folder; ``LD_LIBRARY_PATH`` still takes precedence, so another
+   installation of the same Python version can be chosen by the host.
+2. It releases its static Python state twice at process exit. The state is a namespace-scope
+   ``std::shared_ptr<PyState> pyState`` whose static destructor runs first (``__cxa_atexit``) and stops
+   the interpreter; then the library's ``__attribute__((destructor)) finalizePythonInterpreter()``
+   assigns ``nullptr`` to the destroyed pointer, which releases its freed control block a second time
+   (valgrind: invalid read in ``finalizePythonInterpreter`` of a block allocated in
+   ``pythonfmu::createInstance``; glibc then aborts the host: ``free(): corrupted unsorted chunks``).
+   The static destructor alone releases the state exactly once, on ``dlclose`` and at exit alike, so
+   :func:`patch_linux_binary` makes ``finalizePythonInterpreter`` return at once: its first instruction
+   after ``endbr64`` becomes ``ret``. The patch checks the exact bytes of pythonfmu 0.7.0's function and
+   refuses any other binary.
+
+3. Even with ``DT_NEEDED``, a host that loads the library with ``RTLD_LOCAL`` (FMI Library, most tools)
+   keeps libpython out of the global symbol scope, and the interpreter's own extension modules (``math``,
+   numpy's), which are not linked to libpython, fail to load (``undefined symbol: PyFloat_Type``).
+   :func:`patch_linux_binary` therefore also adds ``DT_NEEDED`` on a three-line library of ours,
+   :data:`GLOBAL_PYTHON_LIBRARY`, compiled at build time with the system C compiler from
+   :func:`global_python_source`: its constructor re-opens the already mapped libpython with
+   ``RTLD_GLOBAL | RTLD_NOLOAD`` (promoting it to the global scope, loading nothing new). It sits beside
+   the FMU library (``RUNPATH`` ``$ORIGIN``).
+
+Everything needed comes from PyPI (``patchelf``), Debian (a C compiler) and the standard library (the
+ELF symbol lookup below).
+"""
+from __future__ import annotations
+
+import shutil
+import struct
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+from bogie_core.errors import DependencyError
+
+__all__ = ["patch_linux_binary", "libpython_soname", "dynamic_symbol_offset", "global_python_source",
+           "FINALIZE_SYMBOL", "GLOBAL_PYTHON_LIBRARY"]
+
+FINALIZE_SYMBOL = "finalizePythonInterpreter"
+GLOBAL_PYTHON_LIBRARY = "libbogie_global_python.so"
+#: the start of pythonfmu 0.7.0's finalizePythonInterpreter: endbr64; push %rbp; pxor %xmm0,%xmm0; push %rbx
+_FINALIZE_PROLOGUE = bytes.fromhex("f30f1efa55660fefc053")
+_ENDBR64 = bytes.fromhex("f30f1efa")
+_RET = b"\xc3"
+
+
+def libpython_soname() -> str:
+    """The shared-library name of the running Python (``INSTSONAME``, e.g. ``libpython3.11.so.1.0``)."""
+    name = sysconfig.get_config_var("INSTSONAME") or f"libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0"
+    return name
+
+
+def _patchelf() -> str:
+    exe = Path(sys.executable).with_name("patchelf")
+    if exe.is_file():
+        return str(exe)
+    found = shutil.which("patchelf")
+    if found is None:
+        raise DependencyError("building FMUs for hosts that are not Python needs patchelf "
+                              "(pip install patchelf: it is a dependency of this package)")
+    return found
+
+
+def dynamic_symbol_offset(data: bytes, symbol: str) -> int:
+    """File offset of a defined dynamic symbol of a 64-bit little-endian ELF shared library.
+
+    Parameters
+    ----------
+    data : bytes
+        The library.
+    symbol : str
+        Name in ``.dynsym``.
+
+    Returns
+    -------
+    int
+        Offset in ``data`` of the symbol's first byte.
+
+    Raises
+    ------
+    DependencyError
+        If ``data`` is not such a library or the symbol is not defined in it.
+    """
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        raise DependencyError("not a 64-bit little-endian ELF file")
+    e_phoff, e_shoff = struct.unpack_from("<QQ", data, 0x20)
+    e_phentsize, e_phnum, e_shentsize, e_shnum = struct.unpack_from("<HHHH", data, 0x36)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, e_shoff + i * e_shentsize) for i in range(e_shnum)]
+    dynsym = [s for s in sections if s[1] == 11]  # SHT_DYNSYM
+    if not dynsym:
+        raise DependencyError("ELF file without a dynamic symbol table")
+    _, _, _, _, sym_off, sym_size, link, _, _, entsize = dynsym[0]
+    str_off = sections[link][4]
+    wanted = symbol.encode()
+    for i in range(sym_size // entsize):
+        st_name, st_info, _, st_shndx, st_value, _ = struct.unpack_from("<IBBHQQ", data, sym_off + i * entsize)
+        end = data.index(b"\0", str_off + st_name)
+        if data[str_off + st_name:end] == wanted and st_shndx != 0 and st_value:
+            for j in range(e_phnum):
+                p_type, _, p_offset, p_vaddr, _, p_filesz = struct.unpack_from("<IIQQQQ", data,
+                                                                                e_phoff + j * e_phentsize)
+                if p_type == 1 and p_vaddr <= st_value < p_vaddr + p_filesz:  # PT_LOAD
+                    return st_value - p_vaddr + p_offset
+            raise DependencyError(f"symbol {symbol} lies outside every loaded segment")
+    raise DependencyError(f"symbol {symbol} is not defined in the library")
+
+
+def _release_once(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    at = dynamic_symbol_offset(bytes(data), FINALIZE_SYMBOL)
+    head = bytes(data[at:at + len(_FINALIZE_PROLOGUE)])
+    if head[:len(_ENDBR64) + 1] == _ENDBR64 + _RET:
+        return  # already patched
+    if head != _FINALIZE_PROLOGUE:
+        raise DependencyError(f"{path.name}: {FINALIZE_SYMBOL} is not pythonfmu 0.7.0's (bytes {head.hex()}); "
+                         "refusing to patch an unknown binary")
+    data[at + len(_ENDBR64)] = _RET[0]
+    path.write_bytes(bytes(data))
+
+
+def global_python_source(soname: str) -> str:
+    """C source of :data:`GLOBAL_PYTHON_LIBRARY` for the libpython named ``soname`` (module docstring, 3)."""
+    return ("/* generated by bogie.cosim.fmu_binary: put the libpython that this FMU's library needs into the\n"
+            "   global symbol scope, so that Python's extension modules resolve against it */\n"
+            "#include <dlfcn.h>\n"
+            "__attribute__((constructor)) static void bogie_global_python(void)\n"
+            f"{{ dlopen(\"{soname}\", RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD); }}\n")
+
+
+def _compile_global_python(dest: Path, soname: str) -> None:
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise DependencyError("building FMUs for hosts that are not Python needs a C compiler (cc) for the "
+                              f"{GLOBAL_PYTHON_LIBRARY} helper (apt-get install gcc)")
+    source = dest.with_suffix(".c")
+    source.write_text(global_python_source(soname))
+    try:
+        done = subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(dest), str(source), "-ldl"],
+                              capture_output=True, text=True)
+    finally:
+        source.unlink()
+    if done.returncode:
+        raise DependencyError(f"compiling {GLOBAL_PYTHON_LIBRARY} failed: {done.stderr.strip()}")
+
+
+def patch_linux_binary(path) -> None:
+    """Make a pythonfmu 0.7.0 ``linux64`` FMU library loadable and exit-safe in any host (module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+        ``binaries/linux64/<model>.so`` of an unpacked FMU; patched in place (idempotent).
+    """
+    path = Path(path)
+    _release_once(path)
+    soname = libpython_soname()
+    patchelf = _patchelf()
+    _compile_global_python(path.with_name(GLOBAL_PYTHON_LIBRARY), soname)
+    needed = subprocess.run([patchelf, "--print-needed", str(path)], check=True, capture_output=True,
+                            text=True).stdout.split()
+    for library in (soname, GLOBAL_PYTHON_LIBRARY):  # every DT_NEEDED is mapped before any constructor runs
+        if library not in needed:
+            subprocess.run([patchelf, "--add-needed", library, str(path)], check=True, capture_output=True)
+    runpath = ["$ORIGIN"]
+    libdir = sysconfig.get_config_var("LIBDIR")
+    if libdir and (Path(libdir) / soname).exists():
+        runpath.append(libdir)
+    subprocess.run([patchelf, "--set-rpath", ":".join(runpath), str(path)], check=True, capture_output=True)
