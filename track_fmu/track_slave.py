@@ -155,7 +155,10 @@ class BogieTrack(Fmi2Slave):
         log_info(self, f"{self.instance_name}: {model.describe()}")
 
     _BATCH = 2000  # at most this many steps tabulated at once on the communication grid
-    _GRID_TOLERANCE = 1e-9  # of the step: hosts step with h = t_next - t, which jitters in the last bits
+    _FIRST_BATCH = 50  # the first batch of a grid; each next one doubles, up to _BATCH
+    # a step end within this fraction of the grid step from a grid time is that grid time: hosts step with
+    # h = t_next - t (last-bit jitter) or sum t += h (drift of n ulps); a genuinely different step is far off
+    _GRID_TOLERANCE = 1e-6
 
     def _publish(self, t):
         self._store.values.update(self._model.outputs(t))
@@ -164,32 +167,37 @@ class BogieTrack(Fmi2Slave):
     def _publish_step(self, current_time, step_size):
         """Outputs at the end of the step, on the grid t = start + k*h (never current_time + h summed).
 
-        The outputs are computed in batches of up to _BATCH grid times, bounded by the stop time and the
-        route's end (TrackModel.grid_steps_ahead); a value depends only on its grid time, so a restored state
+        The outputs are computed in batches of grid times (_FIRST_BATCH, then doubling up to _BATCH), bounded
+        by the stop time and the route's end (TrackModel.grid_steps_ahead); a value depends only on its grid time, so a restored state
         reproduces the run bit for bit. The step size is never compared exactly: a step whose end lies within
-        _GRID_TOLERANCE steps of the current grid uses it; an end off every grid is evaluated on its own.
+        _GRID_TOLERANCE grid steps of a tabulated grid time takes that row. A new grid takes the step size
+        (the same grid as before for a host that steps exactly), or, if that is too far off the step's end,
+        h = (t_end - start) / k (exact to an ulp of t_end / k).
         """
         t_end = current_time + step_size
+        start = self._start_time
         cache = getattr(self, "_cache", None)
         if cache is not None:
             h = cache["h"]
-            k = round((t_end - self._start_time) / h)
-            if (abs(self._start_time + k * h - t_end) <= self._GRID_TOLERANCE * h
-                    and cache["k0"] <= k < cache["k0"] + cache["n"]):
+            k = round((t_end - start) / h)
+            if abs(start + k * h - t_end) <= self._GRID_TOLERANCE * h and cache["k0"] <= k < cache["k0"] + cache["n"]:
                 self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
-                self._time = self._start_time + k * h
+                self._time = start + k * h
                 return
-        h = float(step_size)
-        k = round((t_end - self._start_time) / h)
-        if abs(self._start_time + k * h - t_end) > self._GRID_TOLERANCE * h:  # not on this step's grid
+        k = round((t_end - start) / step_size)
+        if k < 1:
             self._publish(t_end)
             return
-        n = self._model.grid_steps_ahead(self._start_time + k * h, h, self._BATCH)
-        batch = self._model.outputs_batch(self._start_time + (k + np.arange(n)) * h)
+        h = float(step_size)
+        if abs(start + k * h - t_end) > self._GRID_TOLERANCE * h:  # a drifted step size: estimate the grid's
+            h = (t_end - start) / k
+        grown = 2 * cache["n"] if cache is not None and abs(cache["h"] - h) <= self._GRID_TOLERANCE * h else 0
+        n = self._model.grid_steps_ahead(start + k * h, h, min(self._BATCH, max(self._FIRST_BATCH, grown)))
+        batch = self._model.outputs_batch(start + (k + np.arange(n)) * h)
         cache = self._cache = {"h": h, "k0": k, "n": n, "names": list(batch),
                                "rows": np.column_stack(list(batch.values()))}
         self._store.values.update(zip(cache["names"], cache["rows"][0].tolist()))
-        self._time = self._start_time + k * h
+        self._time = start + k * h
 
     def _fail(self, message):
         self._model = None
