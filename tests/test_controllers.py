@@ -466,11 +466,24 @@ def test_fmus_match_the_contract(controller_fmus):
         for v in extras:
             assert got[v.name].variability == "fixed" and f"[{v.unit}]" in got[v.name].description
             assert float(got[v.name].start) == v.start
-        # start values of the outputs are the controller's initial outputs
+        # the outputs are calculated at initialisation (issue 8: no start declared); with the default
+        # parameters and inputs they are the controller's initial outputs
         init = CONTROLLERS[name].outputs(CONTROLLERS[name].params_type(), CONTROLLERS[name].initial_state(),
                                          default_inputs())
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=name, instanceName="c")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
         for n in OUTPUT_NAMES:
-            assert float(got[n].start) == init[n], (name, n)
+            assert got[n].initial == "calculated" and got[n].start is None, (name, n)
+            get = slave.getReal if got[n].type == "Real" else slave.getInteger
+            assert float(get([got[n].valueReference])[0]) == init[n], (name, n)
+        slave.terminate()
+        slave.freeInstance()
 
 
 @pytest.mark.fmi

@@ -74,38 +74,56 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
     # pythonfmu 0.7.0 releases the library's static Python state twice at process exit (the static
     # destructor, then finalizePythonInterpreter on the destroyed pointer): a read and write of freed memory
     # that, depending on the heap, aborts the host after its work is done ("corrupted double-linked list").
-    # bogie_core.slave_kit.guard_library_exit releases it once at interpreter exit. Checked under
-    # valgrind (the abort itself depends on the heap layout): with the guard no invalid access is left in
-    # finalizePythonInterpreter; with its registry emptied (the unguarded library) valgrind reports one,
-    # so the check can see the defect.
-    def script(disable_guard):
+    # The build patches the second release out of the binary (bogie.cosim.fmu_binary, issue 8), so the exit
+    # is clean even without the Python-host guard of bogie_core.slave_kit. Checked under valgrind (the abort
+    # itself depends on the heap layout): the patched library with the guard's registry emptied leaves no
+    # invalid access in finalizePythonInterpreter; the same library with the patch undone shows one, so the
+    # check can see the defect.
+    import zipfile
+
+    from bogie.cosim.fmu_binary import FINALIZE_SYMBOL, dynamic_symbol_offset
+
+    patched = built_fmus["ControllerAlwaysLocked"]
+    unpatched = tmp_path / "unpatched" / "ControllerAlwaysLocked.fmu"
+    unpatched.parent.mkdir()
+    with zipfile.ZipFile(patched) as zin, zipfile.ZipFile(unpatched, "w") as zout:
+        for item in zin.namelist():
+            data = zin.read(item)
+            if item == "binaries/linux64/ControllerAlwaysLocked.so":
+                data = bytearray(data)
+                at = dynamic_symbol_offset(bytes(data), FINALIZE_SYMBOL)
+                assert data[at + 4] == 0xC3  # the patch: ret after endbr64
+                data[at + 4] = 0x55  # pythonfmu 0.7.0's original push %rbp
+                data = bytes(data)
+            zout.writestr(item, data)
+
+    def script(path):
         return textwrap.dedent(f"""
             import sys
             sys.path = [p for p in sys.path if p not in ("", ".", {os.fspath(ROOT)!r})]
             from fmpy import extract, read_model_description
             from fmpy.fmi2 import FMU2Slave
-            path = {str(built_fmus["ControllerAlwaysLocked"])!r}
+            path = {str(path)!r}
             md = read_model_description(path); d = extract(path)
             s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                           instanceName="c")
             s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
             s.exitInitializationMode(); s.doStep(0.0, 0.001); s.terminate(); s.freeInstance()
-            if {disable_guard!r}:
-                sys.modules["bogie_core.slave_kit"]._LIBRARIES_TO_RELEASE.clear()
+            sys.modules["bogie_core.slave_kit"]._LIBRARIES_TO_RELEASE.clear()  # no Python-host guard
         """)
 
     env = {**os.environ, "PYTHONMALLOC": "malloc"}
     procs = {}
-    for disable in (False, True):
-        log = tmp_path / f"valgrind-{disable}.log"
-        procs[disable] = (subprocess.Popen(["valgrind", f"--log-file={log}", sys.executable, "-c", script(disable)],
-                                           cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE), log)
-    for disable, (proc, log) in procs.items():
+    for label, path in (("patched", patched), ("unpatched", unpatched)):
+        log = tmp_path / f"valgrind-{label}.log"
+        procs[label] = (subprocess.Popen(["valgrind", f"--log-file={log}", sys.executable, "-c", script(path)],
+                                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE), log)
+    for label, (proc, log) in procs.items():
         _, err = proc.communicate(timeout=600)
         text = log.read_text()
         in_finalize = [line for line in text.splitlines() if "finalizePythonInterpreter" in line]
-        if disable:
-            assert in_finalize, "valgrind no longer sees pythonfmu's double release: is the workaround still needed?"
+        if label == "unpatched":
+            assert in_finalize, "valgrind no longer sees pythonfmu's double release in the unpatched library"
         else:
             assert proc.returncode == 0, err.decode()
             assert not in_finalize, "\n".join(in_finalize)

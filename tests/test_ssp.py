@@ -252,7 +252,7 @@ def test_read_ssp_not_a_zip_no_ssd_malformed_xml(good_ssp, tmp_path):
 def test_read_ssp_reports_all_problems_at_once(good_ssp, tmp_path):
     def edit(t):
         t = t.replace('endElement="probe"', 'endElement="ghost"')                      # unknown component
-        t = t.replace('<ssd:Connector name="distance" kind="output"><ssc:Real/></ssd:Connector>', "")  # no connector
+        t = t.replace('<ssd:Connector name="distance" kind="output"><ssc:Real unit="m"/></ssd:Connector>', "")  # no connector
         t = t.replace('stepSize="0.01"', 'stepSize="-0.01"')                           # bad step size
         t = t.replace('baseStepSize="0.01"', 'baseStepSize="abc"')                     # and its OSP twin
         t = t.replace('<ssd:Component name="probe"', '<ssd:Component name="probe2"')

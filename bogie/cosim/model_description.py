@@ -121,7 +121,6 @@ def complete_model_description(xml: bytes, variables, experiment=None) -> bytes:
             problems.append(f"variable {name} is {sv.get('causality')} {typed.tag}, the contract says "
                             f"{v.causality} {v.type}")
             continue
-        sv.set("description", v.description)
         if v.type == "Real" and v.unit:
             typed.set("unit", v.unit)
         if v.choices:
