@@ -105,6 +105,45 @@ def test_vehicle_discretisation_is_shared_by_jittered_steps():
     assert len(sim._step_sizes) == 1 and len(sim._cache) <= 2  # one step size (two joint-B configurations)
 
 
+def test_binary_patch_of_the_pythonfmu_library(tmp_path):
+    """bogie.cosim.fmu_binary on pythonfmu 0.7.0's own export library: DT_NEEDED on libpython and the helper,
+    finalizePythonInterpreter returning at once (idempotent), and an unknown binary refused by name."""
+    import shutil
+    import subprocess as sp
+
+    import pythonfmu
+
+    from bogie.cosim.fmu_binary import (
+        FINALIZE_SYMBOL,
+        GLOBAL_PYTHON_LIBRARY,
+        _patchelf,
+        dynamic_symbol_offset,
+        libpython_soname,
+        patch_linux_binary,
+    )
+    from bogie_core.errors import DependencyError
+
+    original = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
+    lib = tmp_path / "Model.so"
+    shutil.copy(original, lib)
+    patch_linux_binary(lib)
+    patch_linux_binary(lib)  # idempotent
+    needed = sp.run([_patchelf(), "--print-needed", str(lib)], capture_output=True, text=True, check=True).stdout
+    assert libpython_soname() in needed.split() and GLOBAL_PYTHON_LIBRARY in needed.split()
+    assert (tmp_path / GLOBAL_PYTHON_LIBRARY).is_file()
+    data = lib.read_bytes()
+    at = dynamic_symbol_offset(data, FINALIZE_SYMBOL)
+    assert data[at:at + 5] == bytes.fromhex("f30f1efac3")  # endbr64; ret
+    before = original.read_bytes()
+    assert before[dynamic_symbol_offset(before, FINALIZE_SYMBOL) + 4] == 0x55  # pythonfmu's push %rbp
+    other = tmp_path / "Other.so"
+    broken = bytearray(before)
+    broken[dynamic_symbol_offset(before, FINALIZE_SYMBOL) + 5] ^= 0xFF
+    other.write_bytes(bytes(broken))
+    with pytest.raises(DependencyError, match="Other.so: finalizePythonInterpreter is not pythonfmu 0.7.0's"):
+        patch_linux_binary(other)
+
+
 # ================================================================================ FMU tier
 def _md_root(fmu):
     with zipfile.ZipFile(fmu) as z:
@@ -304,7 +343,6 @@ def test_plain_c_host_runs_the_exported_system_and_exits_cleanly(exchange_run):
 @pytest.mark.fmi
 def test_missing_numpy_is_reported_with_logging_off(exchange_run, tmp_path):
     """Issue 8 item 10: fmi2Instantiate fails with a message naming the missing dependency."""
-    work = exchange_run["work"]
     exe = compile_host(tmp_path)
     fake = tmp_path / "site"
     (fake / "numpy").mkdir(parents=True)
@@ -318,7 +356,14 @@ def test_missing_numpy_is_reported_with_logging_off(exchange_run, tmp_path):
     assert done.returncode != 0
     assert "cannot import numpy (ImportError: numpy is hidden by this test)" in done.stderr
     assert "PYTHONPATH" in done.stderr and "fmi2Instantiate failed" in done.stderr
-    del work
+    # with logging on, the same reason reaches the host's FMI logger (status 4 = fmi2Fatal)
+    plan.write_text(plan.read_text().replace("logging 0", "logging 1"))
+    done = subprocess.run([str(exe), str(plan), str(tmp_path / "out.csv")], env=env, capture_output=True, text=True,
+                          timeout=300)
+    logged = [line for line in done.stderr.splitlines() if line.startswith("[track status 4")]
+    assert done.returncode != 0 and logged, done.stderr[-2000:]
+    after = done.stderr.split(logged[0], 1)[1].lstrip()  # pythonfmu's message goes on with the exception
+    assert after.startswith("ImportError('BogieTrack: the Python") and "cannot import numpy" in after.splitlines()[0]
 
 
 @pytest.mark.fmi

@@ -55,7 +55,10 @@ _RET = b"\xc3"
 
 def libpython_soname() -> str:
     """The shared-library name of the running Python (``INSTSONAME``, e.g. ``libpython3.11.so.1.0``)."""
-    name = sysconfig.get_config_var("INSTSONAME") or f"libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0"
+    name = sysconfig.get_config_var("INSTSONAME") or ""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or ".so" not in name:
+        # a statically linked Python (its INSTSONAME is the .a): name the shared library hosts install
+        name = f"libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0"
     return name
 
 
