@@ -269,34 +269,30 @@ def test_outputs_do_not_depend_directly_on_inputs(built_fmus):
             slave.freeInstance()
 
 
-@pytest.mark.fmi
-def test_track_steps_with_jitter_stay_on_one_grid(built_fmus):
-    """h = t_next - t jitters in the last bits: the track keeps its batch (never keyed on the exact h) and
-    reports the grid values (issue 8 item 3)."""
-    import sys
+def test_track_steps_with_jitter_stay_on_one_grid():
+    """h = t_next - t jitters in the last bits: the track keeps its grid and batches (never keyed on the exact
+    h) and reports the grid values (issue 8 item 3); the track slave's do_step is GridOutputs.at_step_end."""
+    from track_fmu.track_model import GridOutputs, TrackModel
 
-    resources = Path(__file__).resolve().parent.parent
-    sys.path.insert(0, str(resources / "track_fmu"))
-    try:
-        from track_slave import BogieTrack
-    finally:
-        sys.path.remove(str(resources / "track_fmu"))
-    slave = BogieTrack(instance_name="jitter")
-    slave.setup_experiment(0.0, None, None)
-    slave.exit_initialization_mode()
+    model = TrackModel({"speed": 30.0}, 0.0, None)
+    grid = GridOutputs(model)
     h = 1e-3
     batches = set()
     for n in range(300):
         t, t_next = 3.7 + n * h, 3.7 + (n + 1) * h
-        assert slave.do_step(t, t_next - t)
-        batches.add((slave._cache["k0"], slave._cache["h"]))
-        assert slave._store.values["distance"] == pytest.approx(20.0 + 30.0 * t_next, abs=1e-9)
+        names, values, t_grid = grid.at_step_end(t, t_next - t)
+        batches.add((grid.cache["k0"], grid.cache["h"]))
+        assert abs(t_grid - t_next) <= 1e-12
+        if n % 50 == 0:  # the tabulated row is the value at that grid time, bit for bit
+            assert values == [model.outputs(t_grid)[name] for name in names]
+        assert dict(zip(names, values))["distance"] == pytest.approx(20.0 + 30.0 * t_next, abs=1e-9)
     # one grid, tabulated in batches of 50, 100, 200 steps (not one batch a step, as with an exact-h key)
     steps = [step for _, step in batches]
     assert max(steps) - min(steps) <= 1e-12 * h and sorted(k0 for k0, _ in batches) == [3701, 3751, 3851]
     # a step of another size starts another grid, exact at its end
-    assert slave.do_step(4.0, 0.0004)
-    assert slave._store.values["distance"] == pytest.approx(20.0 + 30.0 * 4.0004, abs=1e-9)
+    names, values, t_grid = grid.at_step_end(4.0, 0.0004)
+    assert t_grid == pytest.approx(4.0004, abs=1e-15)
+    assert dict(zip(names, values))["distance"] == pytest.approx(20.0 + 30.0 * 4.0004, abs=1e-9)
 
 
 @pytest.fixture(scope="module")

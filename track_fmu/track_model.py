@@ -314,3 +314,53 @@ class TrackModel:
                 f"start distance {self.start_distance:g} m, a {p['a']:g} m, l0 {p['l0']:g} m; irregularities: {irr}")
 
 
+class GridOutputs:
+    """The track outputs at the ends of a host's communication steps, tabulated in batches on its grid.
+
+    The step ends are taken on the grid t = start + k*h (never current_time + h summed); the outputs are
+    computed in batches of grid times (:attr:`FIRST_BATCH`, then doubling up to :attr:`BATCH`), bounded by
+    the stop time and the route's end (:meth:`TrackModel.grid_steps_ahead`). A value depends only on its grid
+    time, so a restored state reproduces the run bit for bit. The step size is never compared exactly (hosts
+    step with h = t_next - t, whose last bits jitter, or sum t += h): a step end within
+    :attr:`GRID_TOLERANCE` grid steps of a tabulated grid time takes that row. A new grid takes the step
+    size when start + k*h is the step's end to a few ulps (a host that steps exactly: the same grid as
+    before), else h = (t_end - start) / k (exact to an ulp of t_end / k; a jittered step size's error would
+    grow k-fold).
+
+    Parameters
+    ----------
+    model : TrackModel
+    """
+
+    BATCH = 2000
+    FIRST_BATCH = 50
+    GRID_TOLERANCE = 1e-6
+
+    def __init__(self, model):
+        self.model = model
+        self.cache = None
+
+    def at_step_end(self, current_time: float, step_size: float):
+        """(output names, their values, the grid time [s]) at the end of the step from ``current_time``."""
+        import numpy as np
+
+        t_end = current_time + step_size
+        start = self.model.start_time
+        cache = self.cache
+        if cache is not None:
+            h = cache["h"]
+            k = round((t_end - start) / h)
+            if abs(start + k * h - t_end) <= self.GRID_TOLERANCE * h and cache["k0"] <= k < cache["k0"] + cache["n"]:
+                return cache["names"], cache["rows"][k - cache["k0"]].tolist(), start + k * h
+        k = round((t_end - start) / step_size)
+        if k < 1:
+            out = self.model.outputs(t_end)
+            return list(out), list(out.values()), t_end
+        h = float(step_size)
+        if abs(start + k * h - t_end) > 4.0 * math.ulp(max(abs(t_end), abs(start), h)):
+            h = (t_end - start) / k  # a jittered or drifted step size: the grid's step from the step's end
+        grown = 2 * cache["n"] if cache is not None and abs(cache["h"] - h) <= self.GRID_TOLERANCE * h else 0
+        n = self.model.grid_steps_ahead(start + k * h, h, min(self.BATCH, max(self.FIRST_BATCH, grown)))
+        batch = self.model.outputs_batch(start + (k + np.arange(n)) * h)
+        self.cache = {"h": h, "k0": k, "n": n, "names": list(batch), "rows": np.column_stack(list(batch.values()))}
+        return self.cache["names"], self.cache["rows"][0].tolist(), start + k * h

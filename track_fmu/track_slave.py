@@ -61,7 +61,7 @@ from bogie_core.slave_kit import (
 
 keep_script_namespace_alive(globals())  # pythonfmu 0.7.0 re-executes this script on every instantiation
 from bogie_core.errors import ParameterError
-from track_fmu.track_model import _OUTPUTS, _PARAMETERS, TrackModel  # noqa: F401
+from track_fmu.track_model import _OUTPUTS, _PARAMETERS, GridOutputs, TrackModel  # noqa: F401
 
 
 class BogieTrack(Fmi2Slave):
@@ -151,53 +151,18 @@ class BogieTrack(Fmi2Slave):
             self._fail("bad parameters: " + "; ".join(exc.problems))
             return
         self._model, self._error = model, None
+        self._grid = GridOutputs(model)  # never keyed on the exact step size (issue 8)
         self._publish(start_time)
         log_info(self, f"{self.instance_name}: {model.describe()}")
-
-    _BATCH = 2000  # at most this many steps tabulated at once on the communication grid
-    _FIRST_BATCH = 50  # the first batch of a grid; each next one doubles, up to _BATCH
-    # a step end within this fraction of the grid step from a grid time is that grid time: hosts step with
-    # h = t_next - t (last-bit jitter) or sum t += h (drift of n ulps); a genuinely different step is far off
-    _GRID_TOLERANCE = 1e-6
 
     def _publish(self, t):
         self._store.values.update(self._model.outputs(t))
         self._time = t
 
     def _publish_step(self, current_time, step_size):
-        """Outputs at the end of the step, on the grid t = start + k*h (never current_time + h summed).
-
-        The outputs are computed in batches of grid times (_FIRST_BATCH, then doubling up to _BATCH), bounded
-        by the stop time and the route's end (TrackModel.grid_steps_ahead); a value depends only on its grid time, so a restored state
-        reproduces the run bit for bit. The step size is never compared exactly: a step whose end lies within
-        _GRID_TOLERANCE grid steps of a tabulated grid time takes that row. A new grid takes the step size
-        (the same grid as before for a host that steps exactly), or, if that is too far off the step's end,
-        h = (t_end - start) / k (exact to an ulp of t_end / k).
-        """
-        t_end = current_time + step_size
-        start = self._start_time
-        cache = getattr(self, "_cache", None)
-        if cache is not None:
-            h = cache["h"]
-            k = round((t_end - start) / h)
-            if abs(start + k * h - t_end) <= self._GRID_TOLERANCE * h and cache["k0"] <= k < cache["k0"] + cache["n"]:
-                self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
-                self._time = start + k * h
-                return
-        k = round((t_end - start) / step_size)
-        if k < 1:
-            self._publish(t_end)
-            return
-        h = float(step_size)
-        if abs(start + k * h - t_end) > self._GRID_TOLERANCE * h:  # a drifted step size: estimate the grid's
-            h = (t_end - start) / k
-        grown = 2 * cache["n"] if cache is not None and abs(cache["h"] - h) <= self._GRID_TOLERANCE * h else 0
-        n = self._model.grid_steps_ahead(start + k * h, h, min(self._BATCH, max(self._FIRST_BATCH, grown)))
-        batch = self._model.outputs_batch(start + (k + np.arange(n)) * h)
-        cache = self._cache = {"h": h, "k0": k, "n": n, "names": list(batch),
-                               "rows": np.column_stack(list(batch.values()))}
-        self._store.values.update(zip(cache["names"], cache["rows"][0].tolist()))
-        self._time = start + k * h
+        """Outputs at the end of the step, on the host's grid, tabulated in batches (TrackModel's GridOutputs)."""
+        names, values, self._time = self._grid.at_step_end(current_time, step_size)
+        self._store.values.update(zip(names, values))
 
     def _fail(self, message):
         self._model = None
