@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from bogie_core.contracts import (
-    CONTROLLER,
     IRREGULARITY_CHOICES,
     PRESET_CHOICES,
     ROUTE_CHOICES,

@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from pythonfmu import Fmi2Slave
 
 from bogie_core.contracts import TRACK

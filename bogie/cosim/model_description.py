@@ -24,6 +24,7 @@ that reports a missing numpy/scipy instead of failing silently.
 from __future__ import annotations
 
 import html
+import math
 import os
 import shutil
 import sys
@@ -53,7 +54,7 @@ BASE_UNITS = {
 #: display units offered for a unit: (name, factor, offset) with display = factor * value + offset
 DISPLAY_UNITS = {
     "m": (("mm", 1e3, 0.0),),
-    "rad": (("mrad", 1e3, 0.0), ("deg", 180.0 / 3.141592653589793, 0.0)),
+    "rad": (("mrad", 1e3, 0.0), ("deg", 180.0 / math.pi, 0.0)),
     "m/s": (("km/h", 3.6, 0.0),),
     "m/s^2": (("mg", 1e3 / 9.80665, 0.0),),
     "1/m": (("1/km", 1e3, 0.0),),
