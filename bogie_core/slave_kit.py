@@ -19,8 +19,11 @@ hooks; everything FMI is here, once:
 - **the pythonfmu 0.7.0 work-arounds**: the script namespace's reference count
   (:meth:`ContractSlave.__init_subclass__`) and the exit crash (:func:`guard_library_exit`).
 
-pythonfmu 0.7.0 facts handled here: outputs need ``initial=exact``, parameters an explicit variability,
-Integer/Boolean outputs ``discrete``; there is no unit attribute, so the unit goes into the description; an
+pythonfmu 0.7.0 facts handled here: parameters need an explicit variability, Integer/Boolean outputs
+``discrete``; pythonfmu registers outputs ``initial=exact`` with a start and has no unit attribute (the unit also
+goes into the description): the build rewrites its modelDescription.xml from the contract (outputs
+``initial="calculated"`` with InitialUnknowns, units, dependencies, DefaultExperiment:
+``bogie.cosim.model_description``); an
 exception escaping a callback is fmi2Fatal and leaves the instance unusable, so no callback raises; a failure
 can only be reported as fmi2Discard (``do_step`` returning False); log messages are printf formats (``%`` is
 escaped); ``__init__`` runs at build time and on every fmi2Instantiate/fmi2Reset, so it stays cheap.

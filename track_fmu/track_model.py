@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 
-from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK
+from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK, resolve_choice
 from bogie_core.errors import ParameterError
 
 WHEELSETS = ("w1", "w2", "w3", "w4")
@@ -170,12 +170,19 @@ class TrackModel:
             problems.append(f"start time must be finite, got {start_time!r}")
         if stop_time is not None and not (_finite(stop_time) and stop_time >= start_time):
             stop_time = None  # a bogus stop time only disables the eager tabulation
+        chosen = dict(p)  # the string choices as named by their number parameters (contracts.CHOICE_NUMBERS)
+        for name in ("route", "irregularities"):
+            chosen[name], problem = resolve_choice(p, name, TRACK)
+            if problem:
+                problems.append(problem)
+        self.chosen = chosen
         try:
-            self.route = parse_route(p["route"])
+            self.route = parse_route(chosen["route"]) if chosen["route"] is not None else None
         except ParameterError as exc:
             problems.extend(exc.problems)
             self.route = None
-        self.irregularities = self._build_irregularities(p, problems)
+        self.irregularities = (self._build_irregularities(chosen, problems)
+                               if chosen["irregularities"] is not None else None)
         if problems:
             raise ParameterError(problems)
 
@@ -237,6 +244,32 @@ class TrackModel:
         """Arc length of the carbody centre at time t [m] (from t, never summed)."""
         return self.start_distance + self.speed * t
 
+    def grid_steps_ahead(self, t_first: float, h: float, n_max: int) -> int:
+        """How many grid times t_first + j*h (j = 0, 1, ...) are worth tabulating at once.
+
+        At most ``n_max``, and no further than the stop time (when known) or, without one, than the time the
+        carbody reaches the route's end: a large step (0.1 s) must not tabulate far past the run.
+
+        Parameters
+        ----------
+        t_first : float
+            First grid time [s].
+        h : float
+            Grid step [s] (> 0).
+        n_max : int
+
+        Returns
+        -------
+        int
+            Between 1 and ``n_max``.
+        """
+        if self.stop_time is not None:
+            t_last = self.stop_time
+        else:
+            t_last = self.start_time + (self.route.length - self.start_distance) / self.speed
+        n = int(math.floor((t_last - t_first) / h * (1.0 + 1e-12) + 1e-9)) + 1
+        return max(1, min(int(n_max), n))
+
     def outputs_batch(self, times) -> dict:
         """Every TRACK output at many times at once: {name: ndarray}. Same values as :meth:`outputs`."""
         import numpy as np
@@ -292,7 +325,7 @@ class TrackModel:
         return {k: float(a[0]) for k, a in self.outputs_batch([t]).items()}
 
     def describe(self) -> str:
-        p = self.params
+        p = self.chosen
         irr = ("none" if self.irregularities is None else
                f"{p['irregularities']} seed {p['seed']} x{p['irregularity_scale']:g}, wavelengths "
                f"{p['min_wavelength']:g}..{p['max_wavelength']:g} m, {len(self.irregularities.chunks)} "
@@ -301,3 +334,55 @@ class TrackModel:
                 f"start distance {self.start_distance:g} m, a {p['a']:g} m, l0 {p['l0']:g} m; irregularities: {irr}")
 
 
+class GridOutputs:
+    """The track outputs at the ends of a host's communication steps, tabulated in batches on its grid.
+
+    The step ends are taken on the grid t = start + k*h (never current_time + h summed); the outputs are
+    computed in batches of grid times (:attr:`FIRST_BATCH`, then doubling up to :attr:`BATCH`), bounded by
+    the stop time and the route's end (:meth:`TrackModel.grid_steps_ahead`). A value depends only on its grid
+    time, so a restored state reproduces the run bit for bit. The step size is never compared exactly (hosts
+    step with h = t_next - t, whose last bits jitter, or sum t += h): a step end within
+    :attr:`GRID_TOLERANCE` grid steps of a tabulated grid time takes that row. A new grid takes the step
+    size when start + k*h is the step's end to a few ulps (a host that steps exactly: the same grid as
+    before), else h = (t_end - start) / k (exact to an ulp of t_end / k; a jittered step size's error would
+    grow k-fold).
+
+    Parameters
+    ----------
+    model : TrackModel
+    """
+
+    BATCH = 2000
+    FIRST_BATCH = 50
+    GRID_TOLERANCE = 1e-6
+
+    def __init__(self, model):
+        self.model = model
+        self.cache = None
+
+    def at_step_end(self, current_time: float, step_size: float):
+        """(:data:`OUTPUT_NAMES`, their values in that order, the grid time [s]) at the end of the step from
+        ``current_time``."""
+        import numpy as np
+
+        t_end = current_time + step_size
+        start = self.model.start_time
+        cache = self.cache
+        if cache is not None:
+            h = cache["h"]
+            k = round((t_end - start) / h)
+            if abs(start + k * h - t_end) <= self.GRID_TOLERANCE * h and cache["k0"] <= k < cache["k0"] + cache["n"]:
+                return cache["names"], cache["rows"][k - cache["k0"]].tolist(), start + k * h
+        k = round((t_end - start) / step_size)
+        if k < 1:
+            out = self.model.outputs(t_end)
+            return OUTPUT_NAMES, [out[name] for name in OUTPUT_NAMES], t_end
+        h = float(step_size)
+        if abs(start + k * h - t_end) > 4.0 * math.ulp(max(abs(t_end), abs(start), h)):
+            h = (t_end - start) / k  # a jittered or drifted step size: the grid's step from the step's end
+        grown = 2 * cache["n"] if cache is not None and abs(cache["h"] - h) <= self.GRID_TOLERANCE * h else 0
+        n = self.model.grid_steps_ahead(start + k * h, h, min(self.BATCH, max(self.FIRST_BATCH, grown)))
+        batch = self.model.outputs_batch(start + (k + np.arange(n)) * h)
+        self.cache = {"h": h, "k0": k, "n": n, "names": OUTPUT_NAMES,
+                      "rows": np.column_stack([batch[name] for name in OUTPUT_NAMES])}
+        return self.cache["names"], self.cache["rows"][0].tolist(), start + k * h

@@ -3,11 +3,9 @@
 Bad parameters never raise (an exception escaping a callback is fmi2Fatal): initialisation logs one error
 naming every culprit, every output is NaN and every later ``do_step`` returns False (the kit's failure latch).
 """
-import numpy as np
-
 from bogie_core.contracts import TRACK
 from bogie_core.slave_kit import ContractSlave
-from track_fmu.track_model import OUTPUT_NAMES, TrackModel
+from track_fmu.track_model import OUTPUT_NAMES, GridOutputs, TrackModel
 
 
 class BogieTrack(ContractSlave):
@@ -18,15 +16,15 @@ class BogieTrack(ContractSlave):
                    "as functions of time at constant speed")
     interface = TRACK
     state_format = "track_fmu-state-1"
-    BATCH = 2000  # steps tabulated at once on the communication grid
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)  # cheap: runs at build time and on every fmi2Instantiate / fmi2Reset
         self.outputs = self.slot(OUTPUT_NAMES)
-        self.model, self.time, self.batch = None, 0.0, None
+        self.model, self.grid, self.time = None, None, 0.0
 
     def setup(self):
-        self.model, self.batch = TrackModel(self.parameters(), self.start_time, self.stop_time), None
+        self.model = TrackModel(self.parameters(), self.start_time, self.stop_time)
+        self.grid = GridOutputs(self.model)  # step ends compared with a tolerance, bounded look-ahead (issue 8)
         self._publish(self.start_time)
         self.log_info(f"{self.instance_name}: {self.model.describe()}")
 
@@ -36,15 +34,11 @@ class BogieTrack(ContractSlave):
         self.time = t
 
     def step(self, current_time, step_size):
-        """Outputs at the end of the step on the grid t = start + k*h, computed BATCH steps at a time: a value
-        depends on its grid time only, so a restored state reproduces the run bit for bit."""
-        k = round((current_time - self.start_time) / step_size) + 1
-        b = self.batch
-        if b is None or abs(b["h"] - step_size) > 1e-9 * step_size or not b["k0"] <= k < b["k0"] + self.BATCH:
-            batch = self.model.outputs_batch(self.start_time + (k + np.arange(self.BATCH)) * step_size)
-            b = self.batch = {"h": step_size, "k0": k, "rows": np.column_stack([batch[n] for n in OUTPUT_NAMES])}
-        self.outputs.write(self.values, b["rows"][k - b["k0"]].tolist())
-        self.time = self.start_time + k * b["h"]
+        """Outputs at the end of the step on the host's grid t = start + k*h, tabulated in batches
+        (:class:`~track_fmu.track_model.GridOutputs`): a value depends on its grid time only, so a restored
+        state reproduces the run bit for bit."""
+        _, values, self.time = self.grid.at_step_end(current_time, step_size)
+        self.outputs.write(self.values, values)
 
     def physics_state(self):
         return {"time": self.time}

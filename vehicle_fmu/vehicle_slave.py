@@ -5,7 +5,7 @@ creepages, pin forces, the coordinates) is computed on the first read after a st
 """
 import numpy as np
 
-from bogie_core.contracts import VEHICLE
+from bogie_core.contracts import VEHICLE, resolve_choice
 from bogie_core.errors import ParameterError
 from bogie_core.names import LEVER_SLOTS, VEHICLE_REAL_INPUTS
 from bogie_core.slave_kit import ContractSlave
@@ -33,7 +33,7 @@ class BogieVehicle(ContractSlave):
         from vehicle_fmu.parameters import PRESETS
         from vehicle_fmu.time_domain import lever_slots
 
-        preset = PRESETS.get(self.value("preset"))
+        preset = PRESETS.get(resolve_choice(self.parameters(), "preset", VEHICLE)[0])  # None: setup names it
         if preset is not None:
             for vr, lever in zip(self.joint_states, lever_slots(preset.vehicle_type)):
                 self.values[vr] = int(self.value("initial_joint_b")) if lever is not None else 0
@@ -44,7 +44,10 @@ class BogieVehicle(ContractSlave):
 
         v = self.value
         overrides = dict(parse_override(item) for item in v("overrides").split(";") if item.strip())
-        self.sim = VehicleSimulator(vehicle_parameters(v("preset"), overrides), v("speed"), v("conicity"),
+        preset, problem = resolve_choice(self.parameters(), "preset", VEHICLE)  # preset_number > 0 first
+        if problem:
+            raise ParameterError([problem])
+        self.sim = VehicleSimulator(vehicle_parameters(preset, overrides), v("speed"), v("conicity"),
                                     initial_joint_b=v("initial_joint_b"), lock_tolerance=v("lock_tolerance"),
                                     divergence_limit=v("divergence_limit"))
         self.built_from = self.parameters()

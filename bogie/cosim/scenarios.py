@@ -22,7 +22,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
-from bogie_core.contracts import TRACK, VEHICLE, by_name, default_connections
+from bogie_core.contracts import TRACK, VEHICLE, by_name, choice_parameters, default_connections, resolve_choice
 from bogie_core.errors import BogieError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
 
@@ -91,12 +91,15 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     except BogieError:  # the vehicle FMU names it when the run starts
         geometry = {}
     ctrl_path = Path(controller) if (controller not in CONTROLLER_FMUS) else fmu_dir / CONTROLLER_FMUS[controller]
+    # named choices go by their Integer parameters (route_number...): tools that cannot set Strings run the
+    # exported SSP as it is; a JSON route and non-empty overrides stay strings
     track = Component("track", str(fmu_dir / "BogieTrack.fmu"), {
-        "route": route, "irregularities": irregularities, "seed": seed, "speed": speed,
-        "start_distance": start_distance, **geometry, **(track_extra or {})}, "track")
+        **choice_parameters("route", route, TRACK), **choice_parameters("irregularities", irregularities, TRACK),
+        "seed": seed, "speed": speed, "start_distance": start_distance, **geometry, **(track_extra or {})}, "track")
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
-        "preset": preset, "overrides": overrides, "speed": speed, "conicity": conicity,
-        "start_distance": start_distance, "initial_joint_b": initial_joint_b, **(vehicle_extra or {})}, "vehicle")
+        **choice_parameters("preset", preset, VEHICLE), **({"overrides": overrides} if overrides else {}),
+        "speed": speed, "conicity": conicity, "start_distance": start_distance, "initial_joint_b": initial_joint_b,
+        **(vehicle_extra or {})}, "vehicle")
     ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}), "controller")
     conns = [Connection(*c) for c in default_connections()]
     system = SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),
@@ -157,8 +160,12 @@ def geometry_problems(system, interfaces=None) -> list:
     problems = []
     for track_name, vehicle_name in sorted(pairs):
         track, vehicle = system.component(track_name), system.component(vehicle_name)
-        preset = vehicle.parameters.get("preset", vehicle_start["preset"].start)
-        overrides = vehicle.parameters.get("overrides", vehicle_start["overrides"].start)
+        values = {name: vehicle_start[name].start for name in ("preset", "preset_number", "overrides")}
+        values.update(vehicle.parameters)
+        preset, problem = resolve_choice(values, "preset", VEHICLE)  # preset_number > 0 takes precedence
+        overrides = values["overrides"]
+        if problem:
+            continue
         try:
             want = vehicle_geometry(preset, overrides)
         except BogieError:

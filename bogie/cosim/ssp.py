@@ -20,8 +20,11 @@ What is written (each choice checked by running the files in Ecos 0.7.2 and libc
   ``init(parameter_set=...)`` names it, G-E2), each typed ``ssv:Real`` /
   ``ssv:Integer`` / ``ssv:Boolean`` / ``ssv:String`` from the FMU's
   modelDescription (Enumeration variables are written as Integer);
-- a connector is declared for every connected variable, with the FMU
-  variable's causality as its kind and its type as ``ssc:<Type>``;
+- a connector is declared for every connected variable and for every key
+  result (:func:`exposed_outputs`), with the FMU variable's causality as its
+  kind, its type as ``ssc:<Type>`` and the FMU variable's unit
+  (:func:`connector_unit`); the units used are defined in ``ssd:Units`` with
+  the base-unit exponents of the FMUs' UnitDefinitions;
 - a component's declared interface (``Component.interface``) as an
   ``ssd:Annotations`` entry of type :data:`PSB_ANNOTATION_TYPE`;
 - ``ssd:DefaultExperiment startTime/stopTime`` (ignored by Ecos, G-E3) with two
@@ -49,6 +52,7 @@ from bogie.cosim.system import (
     SystemDescription,
     check_system,
     fmu_variables,
+    model_description,
 )
 from bogie_core.errors import SystemDescriptionError
 
@@ -56,6 +60,7 @@ __all__ = [
     "SystemDescriptionError", "Component", "Connection", "SystemDescription", "write_ssp", "read_ssp",
     "SSD_FILE", "PARAMETER_SET", "ALGORITHMS",
     "SSD_NS", "SSC_NS", "SSV_NS", "OSP_NS", "PSB_NS", "OSP_ANNOTATION_TYPE", "PSB_ANNOTATION_TYPE",
+    "KEY_RESULT_PREFIXES", "exposed_outputs", "fmu_units", "connector_unit",
 ]
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -114,6 +119,54 @@ def _parse_value(vtype, text):
     return text
 
 
+# ============================================================================ units and key results (issue 8)
+#: outputs every SSD declares as connectors, connected or not: the results people look at in an importer
+KEY_RESULT_PREFIXES = ("lateral_displacement_", "attack_angle_", "flange_margin_", "lever_angle_")
+_BASE_UNIT_EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def exposed_outputs(variables) -> list:
+    """The key-result outputs among ``variables`` ({name: (type, causality)}), in the FMU's order."""
+    return [n for n, (_, causality) in variables.items() if causality == "output" and n.startswith(KEY_RESULT_PREFIXES)]
+
+
+def fmu_units(fmu_path) -> tuple:
+    """({variable: unit}, {unit: {base unit: exponent, "factor":, "offset":}}) of an FMU's Real variables."""
+    md = model_description(fmu_path)
+    definitions = {}
+    for u in md.unitDefinitions:
+        b = u.baseUnit
+        definitions[u.name] = ({k: getattr(b, k) for k in _BASE_UNIT_EXPONENTS if getattr(b, k)}
+                               | {"factor": b.factor, "offset": b.offset}) if b is not None else {}
+    return {v.name: v.unit for v in md.modelVariables if v.type == "Real" and v.unit}, definitions
+
+
+def connector_unit(units, variable):
+    """The unit of a connector's ``ssc:Real`` for ``variable``, or None (``units``: :func:`fmu_units`)."""
+    return units[0].get(variable) if units else None
+
+
+def _add_units(root, used, units_by_fmu):
+    """Append the ``ssd:Units`` element defining the units in ``used`` from the FMUs' UnitDefinitions (none
+    when no unit is used)."""
+    definitions = {}
+    for _, defs in units_by_fmu:
+        for name, d in defs.items():
+            definitions.setdefault(name, d)
+    names = sorted(u for u in used if u in definitions)
+    if not names:
+        return
+    element = ET.SubElement(root, _t(SSD_NS, "Units"))
+    for name in names:
+        d = definitions[name]
+        attrs = {k: str(d[k]) for k in _BASE_UNIT_EXPONENTS if d.get(k)}
+        if d.get("factor", 1.0) != 1.0:
+            attrs["factor"] = repr(float(d["factor"]))
+        if d.get("offset", 0.0):
+            attrs["offset"] = repr(float(d["offset"]))
+        ET.SubElement(ET.SubElement(element, _t(SSC_NS, "Unit"), name=name), _t(SSC_NS, "BaseUnit"), attrs)
+
+
 # ============================================================================ writing
 for _prefix, _uri in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS), ("osp", OSP_NS), ("psb", PSB_NS)):
     ET.register_namespace(_prefix, _uri)  # the literal prefixes Ecos needs
@@ -151,6 +204,10 @@ def write_ssp(system: SystemDescription, path) -> Path:
         for cname, var in ((conn.start_component, conn.start_variable), (conn.end_component, conn.end_variable)):
             vtype, causality = variables[cname][var]
             connectors[cname].setdefault(var, (vtype, _KINDS.get(causality, "inout")))
+    for c in system.components:  # the key results, connected or not
+        for var in exposed_outputs(variables[c.name]):
+            connectors[c.name].setdefault(var, (variables[c.name][var][0], "output"))
+    units = {fmu: fmu_units(fmu) for fmu in {c.fmu_path for c in system.components}}
     # one archive file per distinct FMU; disambiguate equal base names
     sources, used = {}, set()
     for c in system.components:
@@ -163,7 +220,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
             k += 1
         used.add(arc)
         sources[c.fmu_path] = arc
-    ssd = ssd_bytes(system, sources, connectors, variables)
+    ssd = ssd_bytes(system, sources, connectors, variables, units)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -174,7 +231,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
     return path
 
 
-def ssd_bytes(system, sources, connectors, variables) -> bytes:
+def ssd_bytes(system, sources, connectors, variables, units) -> bytes:
     """The SystemStructure.ssd of ``system`` (UTF-8).
 
     Parameters
@@ -183,9 +240,11 @@ def ssd_bytes(system, sources, connectors, variables) -> bytes:
     sources : dict
         FMU path -> its path in the archive.
     connectors : dict
-        Component name -> {variable: (type, kind)} of its connected variables.
+        Component name -> {variable: (type, kind)} of its connectors (connected variables and key results).
     variables : dict
         Component name -> {variable: (type, causality)} of its FMU.
+    units : dict
+        FMU path -> its :func:`fmu_units`.
     """
     def sub(parent, ns, tag, **attrib):
         return ET.SubElement(parent, _t(ns, tag), attrib)
@@ -198,7 +257,9 @@ def ssd_bytes(system, sources, connectors, variables) -> bytes:
         if connectors[c.name]:
             declared = sub(comp, SSD_NS, "Connectors")
             for var, (vtype, kind) in connectors[c.name].items():
-                sub(sub(declared, SSD_NS, "Connector", name=var, kind=kind), SSC_NS, vtype)
+                unit = connector_unit(units[c.fmu_path], var) if vtype == "Real" else None
+                sub(sub(declared, SSD_NS, "Connector", name=var, kind=kind), SSC_NS, vtype,
+                    **({"unit": unit} if unit else {}))
         if c.parameters:
             binding = sub(sub(comp, SSD_NS, "ParameterBindings"), SSD_NS, "ParameterBinding")
             pset = sub(sub(binding, SSD_NS, "ParameterValues"), SSV_NS, "ParameterSet", version="1.0",
@@ -215,6 +276,9 @@ def ssd_bytes(system, sources, connectors, variables) -> bytes:
         for c in system.connections:
             sub(conns, SSD_NS, "Connection", startElement=c.start_component, startConnector=c.start_variable,
                 endElement=c.end_component, endConnector=c.end_variable)
+    # SSD schema order: System, Enumerations, Units, DefaultExperiment, Annotations
+    _add_units(root, {connector_unit(units[c.fmu_path], v) for c in system.components for v in connectors[c.name]},
+               [units[c.fmu_path] for c in system.components])
     exp = sub(root, SSD_NS, "DefaultExperiment", startTime=repr(float(system.start_time)),
               stopTime=repr(float(system.stop_time)))
     notes = sub(exp, SSD_NS, "Annotations")
