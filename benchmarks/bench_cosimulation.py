@@ -33,11 +33,13 @@ NOOP = {"vehicle": "NoopVehicle", "track": "NoopTrack", "controller": "NoopContr
 def build_noop(dest: Path) -> dict:
     from pythonfmu.builder import FmuBuilder
 
+    from bogie.cosim.fmu_binary import patch_fmu
+
     here = Path(__file__).resolve().parent / "noop"
     out = {}
     for comp, model in NOOP.items():
         script = here / f"noop_{comp}_slave.py"
-        out[comp] = FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / "bogie_core"])
+        out[comp] = patch_fmu(FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / "bogie_core"]))
     return out
 
 

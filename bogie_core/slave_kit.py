@@ -16,8 +16,10 @@ hooks; everything FMI is here, once:
 - **one state format**: ``{"format", "model", "values", "bad", "failure", "physics"}`` serialised as JSON
   (floats round-trip exactly; numpy arrays as base64); a corrupt or foreign serialised state is refused with
   an error message, never raised inside pythonfmu;
-- **the pythonfmu 0.7.0 work-arounds**: the script namespace's reference count
-  (:meth:`ContractSlave.__init_subclass__`) and the exit crash (:func:`guard_library_exit`).
+- **the pythonfmu 0.7.0 work-around** for the script namespace's reference count
+  (:meth:`ContractSlave.__init_subclass__`). (Its double release of the library's static state at process exit
+  is patched out of the binary at build time, ``bogie.cosim.fmu_binary``, which makes the exit clean in every
+  host; no slave-side exit guard is needed.)
 
 pythonfmu 0.7.0 facts handled here: parameters need an explicit variability, Integer/Boolean outputs
 ``discrete``; pythonfmu registers outputs ``initial=exact`` with a start and has no unit attribute (the unit also
@@ -50,7 +52,7 @@ from pythonfmu.enums import Fmi2Status
 
 from bogie_core.errors import BogieError, ParameterError
 
-__all__ = ["ContractSlave", "Slot", "guard_library_exit"]
+__all__ = ["ContractSlave", "Slot", "keep_namespace_alive"]
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _CAST = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
@@ -136,13 +138,12 @@ class ContractSlave(Fmi2Slave):
         while frame is not None and frame.f_globals.get("__name__") != cls.__module__:
             frame = frame.f_back
         if frame is not None:
-            _SCRIPT_NAMESPACES.append(frame.f_globals)
+            keep_namespace_alive(frame.f_globals)
         del frame
 
     # ------------------------------------------------------------------------------- set-up
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        guard_library_exit(self)
         interface = type(self).interface
         self.values = [(_CAST[v.type](v.start) if v.start is not None else _CAST[v.type]())
                        if v.causality in ("parameter", "input") else _CAST[v.type]() for v in interface]
@@ -439,57 +440,10 @@ def _decode_array(d):
 
 
 _SCRIPT_NAMESPACES = []
-_LIBRARIES_TO_RELEASE = {}  # resolved library path -> ctypes handle of an FMU library this process instantiated
 
 
-def guard_library_exit(slave):
-    """Work around a pythonfmu 0.7.0 crash at process exit (Linux); :class:`ContractSlave` calls it.
-
-    The FMU library keeps its Python state in a static ``std::shared_ptr``. At process exit the C++ static
-    destructors run first and release it, then the library's ``__attribute__((destructor))``
-    (``finalizePythonInterpreter``) assigns ``nullptr`` to the already destroyed pointer and releases its
-    freed control block a second time (valgrind: "invalid read of size 4 ... 8 bytes inside a block of size
-    128 free'd"). Depending on the heap that is harmless or aborts the host ("corrupted double-linked list")
-    after all its work is done. The library is never unloaded before exit (its GNU-unique symbols make
-    ``dlclose`` a no-op), so every host process that instantiated it is exposed, whichever importer it uses.
-
-    When the interpreter belongs to the host (a Python program: fmpy, ecospy, libcosimpy...), this registers
-    the library once and, at interpreter exit (``atexit``, while everything is still alive), calls the
-    library's exported ``finalizePythonInterpreter`` itself: the state is released once and the pointer is
-    null, so both exit-time destructors find nothing to do. pythonfmu's state only starts and stops an
-    interpreter of its own, which a Python host does not need. In a host that is not a Python program
-    (pythonfmu started the interpreter; ``sys.orig_argv`` is empty) nothing is done: there the release must
-    stay with the library. Nothing is done at build time (no library beside the resources) or off Linux.
-    """
-    if not sys.platform.startswith("linux") or not getattr(slave, "resources", None):
-        return
-    if not getattr(sys, "orig_argv", None):  # interpreter started by pythonfmu itself
-        return
-    from pathlib import Path
-
-    model_identifier = getattr(slave, "modelName", None) or type(slave).__name__
-    library = Path(slave.resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
-    try:
-        key = str(library.resolve(strict=True))
-    except OSError:
-        return
-    if key in _LIBRARIES_TO_RELEASE:
-        return
-    try:
-        import atexit
-        import ctypes
-
-        handle = ctypes.CDLL(key)  # the library the host loaded: same handle, same statics
-        handle.finalizePythonInterpreter.restype = None
-        handle.finalizePythonInterpreter.argtypes = []
-    except (OSError, AttributeError):  # another pythonfmu build: leave it alone
-        return
-    if not _LIBRARIES_TO_RELEASE:
-        atexit.register(_release_pythonfmu_states)
-    _LIBRARIES_TO_RELEASE[key] = handle
-
-
-def _release_pythonfmu_states():
-    for handle in _LIBRARIES_TO_RELEASE.values():
-        handle.finalizePythonInterpreter()
-    _LIBRARIES_TO_RELEASE.clear()
+def keep_namespace_alive(namespace: dict) -> None:
+    """Keep one extra reference to the namespace of a module pythonfmu 0.7.0 re-executes on every
+    fmi2Instantiate (see :meth:`ContractSlave.__init_subclass__`): the slave script, or the entry module the
+    build puts in front of it (``bogie.cosim.model_description.entry_module``), which calls this itself."""
+    _SCRIPT_NAMESPACES.append(namespace)

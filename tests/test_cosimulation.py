@@ -76,10 +76,9 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
     # destructor, then finalizePythonInterpreter on the destroyed pointer): a read and write of freed memory
     # that, depending on the heap, aborts the host after its work is done ("corrupted double-linked list").
     # The build patches the second release out of the binary (bogie.cosim.fmu_binary, issue 8), so the exit
-    # is clean even without the Python-host guard of bogie_core.slave_kit. Checked under valgrind (the abort
-    # itself depends on the heap layout): the patched library with the guard's registry emptied leaves no
-    # invalid access in finalizePythonInterpreter; the same library with the patch undone shows one, so the
-    # check can see the defect.
+    # is clean with no slave-side guard. Checked under valgrind (the abort itself depends on the heap layout):
+    # the patched library leaves no invalid access in finalizePythonInterpreter; the same library with the
+    # patch undone shows one, so the check can see the defect.
     import zipfile
 
     from bogie.cosim.fmu_binary import FINALIZE_SYMBOL, dynamic_symbol_offset
@@ -110,7 +109,6 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
                           instanceName="c")
             s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
             s.exitInitializationMode(); s.doStep(0.0, 0.001); s.terminate(); s.freeInstance()
-            sys.modules["bogie_core.slave_kit"]._LIBRARIES_TO_RELEASE.clear()  # no Python-host guard
         """)
 
     env = {**os.environ, "PYTHONMALLOC": "malloc"}

@@ -33,16 +33,19 @@ ELF symbol lookup below).
 """
 from __future__ import annotations
 
+import os
 import shutil
 import struct
 import subprocess
 import sys
 import sysconfig
+import tempfile
+import zipfile
 from pathlib import Path
 
 from bogie_core.errors import DependencyError
 
-__all__ = ["patch_linux_binary", "libpython_soname", "dynamic_symbol_offset", "global_python_source",
+__all__ = ["patch_linux_binary", "patch_fmu", "repack_fmu", "libpython_soname", "dynamic_symbol_offset", "global_python_source",
            "FINALIZE_SYMBOL", "GLOBAL_PYTHON_LIBRARY"]
 
 FINALIZE_SYMBOL = "finalizePythonInterpreter"
@@ -178,3 +181,34 @@ def patch_linux_binary(path) -> None:
     if libdir and (Path(libdir) / soname).exists():
         runpath.append(libdir)
     subprocess.run([patchelf, "--set-rpath", ":".join(runpath), str(path)], check=True, capture_output=True)
+
+
+def repack_fmu(folder, fmu_path) -> Path:
+    """Zip the unpacked FMU in ``folder`` as ``fmu_path`` (replaced atomically); returns ``fmu_path``."""
+    folder, fmu_path = Path(folder), Path(fmu_path)
+    tmp = fmu_path.with_name(fmu_path.name + ".part")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(folder).as_posix())
+    os.replace(tmp, fmu_path)
+    return fmu_path
+
+
+def patch_fmu(fmu_path) -> Path:
+    """:func:`patch_linux_binary` on the ``linux64`` library of a pythonfmu-built ``.fmu``, in place.
+
+    For FMUs built with pythonfmu directly (the no-op benchmark baselines); ``bogie build-fmus`` patches its
+    FMUs through :func:`bogie.cosim.model_description.finish_fmu`.
+    """
+    fmu_path = Path(fmu_path)
+    work = Path(tempfile.mkdtemp(prefix=f"patch_{fmu_path.stem}_"))
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            z.extractall(work)
+        linux = work / "binaries" / "linux64" / f"{fmu_path.stem}.so"
+        if linux.is_file():
+            patch_linux_binary(linux)
+        return repack_fmu(work, fmu_path)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import html
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -234,11 +233,14 @@ def entry_module(model_name: str, script_module: str) -> str:
 
 pythonfmu imports this module (slavemodule.txt): it checks the host's Python, then loads the slave script
 {script_module}. pythonfmu 0.7.0 executes this code again on every fmi2Instantiate and then releases one
-reference to this module's namespace that it never took: one extra reference per execution is kept below.
+reference to this module's namespace that it never took: the slave kit keeps one extra reference per
+execution (bogie_core.slave_kit.keep_namespace_alive, which imports no numpy).
 """
 import sys
 
-sys.__dict__.setdefault("_pythonfmu_kept_namespaces", []).append(globals())
+from bogie_core.slave_kit import keep_namespace_alive
+
+keep_namespace_alive(globals())
 
 
 def _missing_dependencies():
@@ -281,7 +283,7 @@ def finish_fmu(fmu_path, variables, experiment=None, description: str = "") -> P
     description : str
         Model description for the documentation.
     """
-    from bogie.cosim.fmu_binary import patch_linux_binary
+    from bogie.cosim.fmu_binary import patch_linux_binary, repack_fmu
 
     fmu_path = Path(fmu_path)
     model_name = fmu_path.stem
@@ -303,12 +305,7 @@ def finish_fmu(fmu_path, variables, experiment=None, description: str = "") -> P
         linux = work / "binaries" / "linux64" / f"{model_name}.so"
         if linux.is_file():
             patch_linux_binary(linux)
-        tmp = fmu_path.with_name(fmu_path.name + ".part")
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for path in sorted(work.rglob("*")):
-                if path.is_file():
-                    z.write(path, path.relative_to(work).as_posix())
-        os.replace(tmp, fmu_path)
+        repack_fmu(work, fmu_path)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return fmu_path
