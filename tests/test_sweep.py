@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from bogie.studies import sweep
-from bogie.studies.sweep import (
+from bogie.studies import (
+    builtin_studies,
     expand_cases,
     load_study,
     read_results,
@@ -17,6 +17,8 @@ from bogie.studies.sweep import (
     study_from_dict,
     validate_study,
 )
+from bogie.studies import executors, runners
+from vehicle_fmu.parameters import vehicle_parameters
 from bogie_core.errors import StudyError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -123,7 +125,7 @@ def test_study_file_refused_before_anything_runs(tmp_path, capsys):
 
 
 def test_builtin_studies_and_docs_example_are_valid():
-    files = sweep.builtin_studies()
+    files = builtin_studies()
     for name in ("fig4-8", "fig4-10", "fig4-11", "fig4-14", "fig4-15", "fig4-16", "fig7-9", "fig7-11",
                  "cosim-default"):
         s = load_study(files[name])
@@ -139,7 +141,7 @@ def test_locked_form_yaw_stiffness_reproduces_table_7_5():
     # Li, thesis, Table 7.5: Model I ke = 3.37553e7 <-> alpha = 30, k_ppsi = 48.60 MN m (Eq. 7-2b)
     from vehicle_fmu.parameters import effective_stiffnesses
 
-    p = sweep._vehicle_params("model-1-set-2", {"alpha": 30.0, "k_ppsi_locked": 48.60e6})
+    p = vehicle_parameters("model-1-set-2", {"alpha": 30.0, "k_ppsi_locked": 48.60e6})
     assert effective_stiffnesses(p)["ke1"] == pytest.approx(3.37553e7, rel=2e-4)
     assert p.b ** 2 * p.k_wo == pytest.approx(48.60e6) and p.k_wo / p.k_bo == pytest.approx(30.0)
 
@@ -184,7 +186,7 @@ def test_small_map_local_pool(small_local):
     from bogie.analysis.stability import critical_speed
     from vehicle_fmu.assembly import build_vehicle
 
-    model = build_vehicle(sweep._vehicle_params("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
+    model = build_vehicle(vehicle_parameters("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
     direct = critical_speed(model, 0.1, vmax_kmh=400, scan_step_kmh=40, tolerance_kmh=5, classify=False)
     assert rows[6]["critical_speed_kmh"] == direct.critical_speed_kmh
     assert [p.name for p in res.plot_paths] == ["critical_speed_kmh.png"] and res.plot_paths[0].stat().st_size
@@ -323,15 +325,15 @@ def test_worker_crash_costs_only_the_crashing_case(tmp_path, monkeypatch):
     # a case that kills its worker process (as an FMU can) breaks the pool: the suspects are re-run one
     # at a time in a fresh pool, the crashing case is recorded, the others are computed
     mod = tmp_path / "crash_helper.py"
-    mod.write_text("import os\nfrom bogie.studies import sweep\n\n"
+    mod.write_text("import os\nfrom bogie.studies import runners\n\n"
                    "def run_cases(spec, cases, bundle=None):\n"
                    "    if any(c['values']['conicity'] == 0.2 for c in cases):\n"
                    "        os._exit(3)\n"
-                   "    return sweep.run_cases(spec, cases, bundle)\n")
+                   "    return runners.run_cases(spec, cases, bundle)\n")
     monkeypatch.syspath_prepend(str(tmp_path))  # the spawned workers get this sys.path
     import crash_helper
 
-    monkeypatch.setattr(sweep, "run_cases", crash_helper.run_cases)
+    monkeypatch.setattr(runners, "run_cases", crash_helper.run_cases)
     study = study_from_dict({"name": "crash", "analysis": "critical-speed",
                              "axes": {"conicity": [0.1, 0.2, 0.3, 0.4, 0.15, 0.25]},
                              "options": {"vmax_kmh": 300, "scan_step_kmh": 50, "tolerance_kmh": 5}})
@@ -350,9 +352,9 @@ def test_upload_code_archive_is_importable_on_its_own(small_local, dask_cluster,
     import subprocess
     import sys
 
-    archive = sweep._code_archive()
+    archive = executors.code_archive()
     script = (f"import sys; sys.path.insert(0, {str(archive)!r}); import bogie.analysis.stability, vehicle_fmu.assembly, "
-              "bogie.studies.sweep; print(bogie.studies.sweep.__file__)")
+              "bogie.studies.run; print(bogie.studies.run.__file__)")
     res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().startswith(str(archive)), res.stdout

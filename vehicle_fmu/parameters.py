@@ -11,6 +11,7 @@ coefficients), rad.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -289,21 +290,21 @@ def validate_parameters(params) -> list[str]:
 
 
 def parse_override(text: str) -> tuple[str, float]:
-    """Parse one ``NAME=VALUE`` override.
+    """Parse one ``NAME=VALUE`` override (a parameter or a derived one, SI units).
 
     Raises
     ------
     ParameterError
         If the text is not of the form NAME=VALUE with a numeric value.
     UnknownNameError
-        If NAME is not a parameter.
+        If NAME is neither a parameter nor a derived parameter (:data:`DERIVED_PARAMETERS`).
     """
     if "=" not in text:
         raise ParameterError(f"malformed --set {text!r}: expected NAME=VALUE, e.g. k_py=5e6")
     name, _, value = text.partition("=")
     name = name.strip()
-    if name not in PARAMETER_SPECS:
-        raise UnknownNameError(_unknown_parameter_message(name))
+    if name not in PARAMETER_SPECS and name not in DERIVED_PARAMETERS:
+        raise UnknownNameError(unknown_parameter_message(name))
     try:
         number = float(value)
     except ValueError:
@@ -311,12 +312,27 @@ def parse_override(text: str) -> tuple[str, float]:
     return name, number
 
 
-def _unknown_parameter_message(name):
-    import difflib
+def parse_overrides(text: str) -> dict[str, float]:
+    """Parse the vehicle FMU's ``overrides`` string ``NAME=VALUE;NAME=VALUE;...`` (empty items ignored).
 
-    close = difflib.get_close_matches(name, PARAMETER_NAMES, n=3)
-    hint = f" (did you mean {', '.join(close)}?)" if close else ""
-    return f"unknown parameter {name!r}{hint}; `bogie presets --show NAME` lists them"
+    Returns
+    -------
+    dict
+        name -> value [SI unit of the parameter]; see :func:`parse_override` for the errors.
+    """
+    return dict(parse_override(item) for item in text.split(";") if item.strip())
+
+
+def did_you_mean(name, known) -> str:
+    """`` (did you mean a, b?)`` with the closest of ``known`` to ``name`` (difflib), or ``""``."""
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=3)
+    return f" (did you mean {', '.join(close)}?)" if close else ""
+
+
+def unknown_parameter_message(name, known=None):
+    """The one wording of an unknown parameter name, with a difflib hint (``known``: the names to suggest)."""
+    known = list(PARAMETER_NAMES) + list(DERIVED_PARAMETERS) if known is None else known
+    return f"unknown parameter {name!r}{did_you_mean(name, known)}; `bogie presets --show NAME` lists them"
 
 
 def get_preset(name: str) -> Preset:
@@ -424,9 +440,11 @@ def vehicle_parameters(preset: str = "model-1-set-2", overrides: Mapping[str, fl
     preset : str
         A name in :data:`PRESETS`.
     overrides : mapping of str to float, optional
-        Parameter values replacing the preset's [SI units of each parameter].
+        Values replacing the preset's: parameters and derived parameters (:data:`DERIVED_PARAMETERS`,
+        applied as :func:`with_values` does) [SI units of each].
     alpha : float, optional
-        Yaw-stiffness ratio of the locked form (Model I/II only), see :func:`apply_alpha`.
+        Yaw-stiffness ratio of the locked form (Model I/II only), see :func:`apply_alpha`; the same as
+        ``overrides["alpha"]`` (give one of them).
 
     Returns
     -------
@@ -440,24 +458,13 @@ def vehicle_parameters(preset: str = "model-1-set-2", overrides: Mapping[str, fl
         Listing every invalid value at once.
     """
     p = get_preset(preset)
-    values = dict(p.values)
     overrides = dict(overrides or {})
-    unknown = [k for k in overrides if k not in PARAMETER_SPECS]
-    if unknown:
-        raise UnknownNameError("; ".join(_unknown_parameter_message(k) for k in unknown))
-    params = VehicleParameters(vehicle_type=p.vehicle_type, **{k: float(v) for k, v in values.items()})
-    if overrides:
-        bad = [f"parameter {k} must be a number, got {v!r}" for k, v in overrides.items()
-               if not isinstance(v, (int, float))]
-        if bad:
-            raise ParameterError(bad)
-        params = params.replace(**{k: float(v) for k, v in overrides.items()})
-    problems = validate_parameters(params)
-    if problems:
-        raise ParameterError(problems)
     if alpha is not None:
-        params = apply_alpha(params, alpha)
-    return params
+        if "alpha" in overrides:
+            raise ParameterError("alpha given twice (--alpha and --set alpha=...): give one")
+        overrides["alpha"] = alpha
+    params = VehicleParameters(vehicle_type=p.vehicle_type, **{k: float(v) for k, v in p.values.items()})
+    return with_values(params, overrides)
 
 
 def parameter_source(preset: str, name: str) -> str:
@@ -466,12 +473,35 @@ def parameter_source(preset: str, name: str) -> str:
     return p.sources.get(name, PARAMETER_SPECS[name].source)
 
 
+#: Derived vehicle quantities accepted wherever a parameter is (``--set``, ``--map``, study files, the
+#: vehicle FMU's ``overrides``): name -> (unit, description). :func:`with_values` applies them.
 DERIVED_PARAMETERS = {
-    "ke1": "effective linkage stiffness ke1 [N/m] (Eq. 3-1 / 3-4); set by scaling its springs",
-    "ke2": "effective linkage stiffness ke2 [N/m] (Eq. 3-1 / 3-4); set by scaling its springs",
-    "ke3": "Model II inter-wheelset effective stiffness ke3 [N/m] (Eq. 3-4)",
-    "alpha": "yaw-stiffness ratio k_ppsi/k_spsi of the locked form [-] (Eq. 7-2b, 7-3b)",
+    "ke1": ("N/m", "effective linkage stiffness ke1 (Eq. 3-1 / 3-4); set by scaling its springs"),
+    "ke2": ("N/m", "effective linkage stiffness ke2 (Eq. 3-1 / 3-4); set by scaling its springs"),
+    "ke3": ("N/m", "Model II inter-wheelset effective stiffness ke3 (Eq. 3-4)"),
+    "ke": ("N/m", "ke1 = ke2 = ke (Models I/II)"),
+    "alpha": ("-", "yaw-stiffness ratio k_ppsi/k_spsi of the locked form, ke kept (Eq. 7-2b, 7-3b)"),
+    "k_ppsi_locked": ("N*m/rad", "primary yaw stiffness of the locked (conventional) form, b^2*k_w (Sec. 7.2); "
+                                 "with alpha the secondary one is k_ppsi_locked/alpha (Eq. 7-2b, 7-3b); "
+                                 "Models I/II"),
 }
+
+
+def parameter_unit(name: str) -> str:
+    """SI unit of a parameter or derived parameter (KeyError for other names)."""
+    return PARAMETER_SPECS[name].unit if name in PARAMETER_SPECS else DERIVED_PARAMETERS[name][0]
+
+
+def derived_parameter_conflicts(names) -> list[str]:
+    """Problems of giving these derived parameters together (empty list when they combine)."""
+    names = set(names)
+    problems = []
+    if "ke" in names and names & {"ke1", "ke2"}:
+        problems.append("ke sets ke1 = ke2: do not give it together with ke1 or ke2")
+    if "k_ppsi_locked" in names and names & {"ke", "ke1", "ke2", "ke3"}:
+        problems.append("k_ppsi_locked with alpha fixes the linkage springs (Eq. 7-2b/7-3b): do not give it "
+                        "together with ke, ke1, ke2 or ke3")
+    return problems
 
 
 def set_effective_stiffnesses(params, ke1=None, ke2=None, ke3=None):
@@ -508,20 +538,27 @@ def set_effective_stiffnesses(params, ke1=None, ke2=None, ke3=None):
 
 
 def with_values(params, values: Mapping[str, float]):
-    """Return ``params`` with plain and derived parameters (ke1, ke2, ke3, alpha) set.
+    """Return ``params`` with plain and derived parameters (:data:`DERIVED_PARAMETERS`) set.
 
-    Plain parameters are applied first, then ke1/ke2/ke3, then alpha.
+    Plain parameters are applied first; then ke (= ke1 = ke2), ke1, ke2, ke3; then either
+    k_ppsi_locked (with alpha, or the current ratio of the wheelset-side to the carbody-side
+    spring, as the split) or alpha alone (ke kept, :func:`apply_alpha`).
 
     Raises
     ------
     UnknownNameError
         A name that is neither a parameter nor a derived parameter.
     ParameterError
-        Every invalid value, at once.
+        Every invalid value, at once; derived parameters that do not combine.
     """
     unknown = [k for k in values if k not in PARAMETER_SPECS and k not in DERIVED_PARAMETERS]
     if unknown:
-        raise UnknownNameError("; ".join(_unknown_parameter_message(k) for k in unknown))
+        raise UnknownNameError("; ".join(unknown_parameter_message(k) for k in unknown))
+    bad = [f"parameter {k} must be a number, got {v!r}" for k, v in values.items()
+           if isinstance(v, bool) or not isinstance(v, (int, float))]
+    bad += derived_parameter_conflicts(values)
+    if bad:
+        raise ParameterError(bad)
     plain = {k: float(v) for k, v in values.items() if k in PARAMETER_SPECS}
     if plain:
         params = params.replace(**plain)
@@ -529,8 +566,35 @@ def with_values(params, values: Mapping[str, float]):
     if problems:
         raise ParameterError(problems)
     ke = {k: float(values[k]) for k in ("ke1", "ke2", "ke3") if k in values}
+    if "ke" in values:
+        ke["ke1"] = ke["ke2"] = float(values["ke"])
     if ke:
         params = set_effective_stiffnesses(params, **ke)
-    if "alpha" in values:
+    if "k_ppsi_locked" in values:
+        params = _set_locked_yaw_stiffness(params, float(values["k_ppsi_locked"]), values.get("alpha"))
+    elif "alpha" in values:
         params = apply_alpha(params, float(values["alpha"]))
     return params
+
+
+def _set_locked_yaw_stiffness(params, k_ppsi_locked, alpha=None):
+    """Linkage springs giving the locked form k_ppsi = b^2 k_w = ``k_ppsi_locked`` and k_spsi = k_ppsi/alpha.
+
+    Li, thesis, Sec. 7.2, Eq. (7-2b) (Model I) and (7-3b) (Model II); without ``alpha`` the current
+    ratio of the wheelset-side to the carbody-side spring is kept.
+    """
+    if not (math.isfinite(k_ppsi_locked) and k_ppsi_locked > 0):
+        raise ParameterError(f"k_ppsi_locked must be > 0 N*m/rad, got {k_ppsi_locked!r}")
+    if alpha is not None and not (math.isfinite(alpha) and alpha > 0):
+        raise ParameterError(f"alpha must be > 0, got {alpha!r}")
+    k_w = k_ppsi_locked / params.b ** 2
+    kb_name = {"model-1": "k_bo", "model-2": "k_boi"}.get(params.vehicle_type)
+    if kb_name is None:
+        raise ParameterError(f"k_ppsi_locked applies to Model I/II, not {params.vehicle_type!r}")
+    if alpha is None:
+        if not getattr(params, kb_name) > 0:
+            raise ParameterError("k_ppsi_locked without alpha needs a carbody-side spring > 0 to keep their ratio")
+        alpha = params.k_wo / getattr(params, kb_name)
+    if params.vehicle_type == "model-1":
+        return params.replace(k_wo=k_w, k_wi=k_w, k_bo=k_w / alpha, k_bi=k_w / alpha)
+    return params.replace(k_wo=k_w, k_wi=k_w, k_boi=k_w / alpha)

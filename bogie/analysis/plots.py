@@ -1,29 +1,25 @@
-"""PNG plots of the analyses (matplotlib, Agg backend)."""
+"""PNG plots of the analyses (matplotlib, Agg backend).
+
+Imported only when a plot is asked for (by the CLI's ``--plot`` and the sweep's plots): matplotlib is
+heavy and not needed otherwise.
+"""
 from __future__ import annotations
 
-import numpy as np
+import matplotlib
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
+import numpy as np  # noqa: E402
 
 
 def _save(fig, path):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
     plt.close(fig)
 
 
 def plot_curving(results, path, title=""):
     """Wheelset lateral displacement and attack angle versus conicity (Li, thesis, Fig. 3.5, 3.13)."""
-    plt = _plt()
     lam = np.array([r.conicity for r in results])
     y = np.array([r.lateral_displacement_mm for r in results])
     psi = np.array([r.attack_angle_mrad for r in results])
@@ -41,7 +37,6 @@ def plot_curving(results, path, title=""):
 
 def plot_transition(results, path, title=""):
     """Wheelset lateral displacement and attack angle along the transition (Li, thesis, Fig. 3.14)."""
-    plt = _plt()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for res in results:
         for i in range(4):
@@ -56,7 +51,6 @@ def plot_transition(results, path, title=""):
 
 def plot_stability(results, root_locus, path, title=""):
     """Critical speed versus conicity (Fig. 4.4) and a root locus (Fig. 4.1)."""
-    plt = _plt()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     lam = [r.conicity for r in results]
     v = [np.nan if r.critical_speed_kmh is None else r.critical_speed_kmh for r in results]
@@ -75,7 +69,6 @@ def plot_stability(results, root_locus, path, title=""):
 
 def plot_map(cmap, path, title=""):
     """Critical-speed contours over two parameters (Figs 4.8-4.17)."""
-    plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 5))
     X, Y = np.meshgrid(cmap.x, cmap.y)
     Z = np.ma.masked_invalid(cmap.critical_speed_kmh)
@@ -92,7 +85,6 @@ def plot_map(cmap, path, title=""):
 
 def plot_ride(results, path, title=""):
     """Acceleration PSDs at A, C, E and stroke PSDs (Li, thesis, Fig. 5.5)."""
-    plt = _plt()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for res in results:
         for point in ("A", "C", "E"):

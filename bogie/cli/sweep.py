@@ -1,9 +1,10 @@
-"""The ``bogie sweep`` command: parameter studies from a study file (see :mod:`bogie.studies.sweep`)."""
+"""The ``bogie sweep`` command: parameter studies from a study file (see :mod:`bogie.studies`)."""
 from __future__ import annotations
 
 import argparse
 import sys
 
+from bogie.studies import builtin_studies, load_study, resolve_study, run_study
 from bogie_core.errors import StudyError
 
 EXIT_BAD_STUDY = 2
@@ -101,16 +102,12 @@ def add_commands(sub):
 
 
 def _list():
-    from bogie.studies.sweep import builtin_studies, load_study
-
     for name, path in builtin_studies().items():
         s = load_study(path)
         print(f"{name:15s} {s.analysis:15s} {s.n_cases:6d} cases  {s.description}")
 
 
 def cmd_sweep(args):
-    from bogie.studies.sweep import resolve_study, run_study
-
     if args.list:
         _list()
         return

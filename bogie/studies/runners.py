@@ -1,0 +1,192 @@
+"""Running one case: a case in, its figures (or ``{"error": message}``) out; picklable, never raises.
+
+:func:`run_case` / :func:`run_cases` are the unit of work sent to a worker process (local pool or Dask).
+The vehicle is built from the case's preset and its plain and derived parameters by
+:func:`vehicle_fmu.parameters.vehicle_parameters` (the one home of the derived parameters).
+"""
+from __future__ import annotations
+
+import atexit
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from bogie.analysis.curving import necessary_conicity, steady_curving
+from bogie.analysis.ride import POINTS, STROKES, ride_response
+from bogie.analysis.stability import critical_speed
+from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario
+from bogie.studies.cases import resolved_inputs
+from bogie.studies.schema import CHOICES, vehicle_names
+from bogie_core.errors import CoSimulationError, StudyError
+from vehicle_fmu.assembly import build_vehicle
+from vehicle_fmu.parameters import PARAMETER_SPECS, vehicle_parameters
+
+
+def _split(inputs):
+    """(preset, joint_b, vehicle values, analysis inputs)."""
+    vehicle = set(vehicle_names())
+    veh = {k: v for k, v in inputs.items() if k in vehicle}
+    rest = {k: v for k, v in inputs.items() if k not in vehicle and k not in CHOICES}
+    return inputs["preset"], inputs.get("joint_b"), veh, rest
+
+
+def _model(preset, joint_b, veh):
+    return build_vehicle(vehicle_parameters(preset, veh), joint_b)
+
+
+def _run_critical_speed(spec, inputs, opts, bundle):
+    preset, joint_b, veh, inp = _split(inputs)
+    model = _model(preset, joint_b, veh)
+    r = critical_speed(model, float(inp["conicity"]), vmax_kmh=opts["vmax_kmh"], scan_step_kmh=opts["scan_step_kmh"],
+                       tolerance_kmh=opts["tolerance_kmh"], classify=bool(opts["classify"]))
+    out = {"critical_speed_kmh": r.critical_speed_kmh, "stable": r.critical_speed_kmh is None}
+    if opts["classify"]:
+        m = r.mode
+        out.update(instability=r.instability, mode_nature=m.nature if m else None,
+                   mode_bogie=m.bogie if m else None, mode_frequency_hz=m.frequency_hz if m else None)
+    return out
+
+
+def _run_ride(spec, inputs, opts, bundle):
+    preset, joint_b, veh, inp = _split(inputs)
+    model = _model(preset, joint_b, veh)
+    r = ride_response(model, float(inp["speed_kmh"]), float(inp["conicity"]), track=opts["track"],
+                      f_min=opts["f_min"], f_max=opts["f_max"], n_freq=int(opts["n_freq"]))
+    out = {f"weighted_rms_{p}_mg": float(r.weighted_rms_mg[p]) for p in POINTS}
+    out["max_weighted_rms_mg"] = max(out.values())
+    out.update({f"stroke_rms_{s}_mm": float(r.stroke_rms_mm[s]) for s in STROKES})
+    return out
+
+
+def _run_curving(spec, inputs, opts, bundle):
+    preset, joint_b, veh, inp = _split(inputs)
+    model = _model(preset, joint_b, veh)
+    r = steady_curving(model, float(inp["radius"]), float(inp["conicity"]), float(inp["cant_deficiency"]))
+    y, psi = r.lateral_displacement_mm, r.attack_angle_mrad
+    out = {f"lateral_displacement_w{i + 1}_mm": float(y[i]) for i in range(4)}
+    out.update({f"attack_angle_w{i + 1}_mrad": float(psi[i]) for i in range(4)})
+    out.update(max_abs_lateral_displacement_mm=float(max(abs(y))), max_abs_attack_angle_mrad=float(max(abs(psi))),
+               flange_contact=bool(r.flange_contact))
+    if opts["necessary_conicity"]:
+        out["necessary_conicity"] = necessary_conicity(model, float(inp["radius"]), float(inp["cant_deficiency"]))
+    return out
+
+
+# FMU bundles materialised in this (worker) process: digest -> folder
+_BUNDLE_DIRS: dict = {}
+
+
+def _materialise(bundle) -> Path:
+    """Write an FMU bundle's files into a folder of this process (once per process and bundle)."""
+    key = bundle["digest"]
+    d = _BUNDLE_DIRS.get(key)
+    if d is not None and all((d / n).is_file() for n in bundle["files"]):
+        return d
+    d = Path(tempfile.mkdtemp(prefix=f"bogie_sweep_fmus_{key[:10]}_"))
+    for name, data in bundle["files"].items():
+        tmp = d / (name + ".part")
+        tmp.write_bytes(data)
+        os.replace(tmp, d / name)
+    if not _BUNDLE_DIRS:
+        atexit.register(lambda: [shutil.rmtree(p, ignore_errors=True) for p in _BUNDLE_DIRS.values()])
+    _BUNDLE_DIRS[key] = d
+    return d
+
+
+def _vehicle_overrides(preset, veh) -> str:
+    """The vehicle FMU's ``overrides`` string (NAME=VALUE;...) for plain and derived values."""
+    if not veh:
+        return ""
+    base = vehicle_parameters(preset)
+    p = vehicle_parameters(preset, veh)
+    return ";".join(f"{n}={getattr(p, n)!r}" for n in PARAMETER_SPECS if getattr(p, n) != getattr(base, n))
+
+
+def _run_cosim(spec, inputs, opts, bundle):
+    # fmpy (under the master) is needed only by co-simulation cases: workers of the other analyses and
+    # the CLI start without loading it
+    from bogie.cosim.master import Master
+
+    preset, _, veh, inp = _split(inputs)
+    overrides = _vehicle_overrides(preset, veh)
+    ctrl = inp["controller"]
+    if bundle is not None:
+        fmu_dir = _materialise(bundle)
+        if ctrl not in CONTROLLER_FMUS:
+            ctrl = str(fmu_dir / bundle["controllers"][ctrl])
+    else:
+        if not spec.get("fmu_dir"):
+            raise StudyError("co-simulation case without FMUs: give fmu_dir in the spec or an FMU bundle")
+        fmu_dir = Path(spec["fmu_dir"])
+        if ctrl not in CONTROLLER_FMUS:
+            ctrl = spec["controller_paths"].get(ctrl, ctrl)
+    system = default_scenario(fmu_dir, speed=float(inp["speed_kmh"]) / 3.6, conicity=float(inp["conicity"]),
+                              seed=int(inp["seed"]), controller=ctrl, preset=preset, overrides=overrides,
+                              stop_time=opts["stop_time"], start_distance=opts["start_distance"],
+                              step_size=opts["step_size"], route=opts["route"],
+                              irregularities=opts["irregularities"], algorithm=opts["algorithm"])
+    out_dir = Path(tempfile.mkdtemp(prefix="bogie_sweep_case_"))
+    error = None
+    try:
+        try:
+            summary = Master(system, out_dir, output_interval=opts["output_interval"], progress=False).run().summary
+        except CoSimulationError as exc:
+            error = f"CoSimulationError: {exc}"
+            sp = out_dir / "summary.json"
+            summary = json.loads(sp.read_text()) if sp.is_file() else {"status": "failed"}
+    finally:
+        shutil.rmtree(out_dir, ignore_errors=True)
+    changes = summary.get("mode_changes", [])
+    out = {"status": summary.get("status"), "simulated_time_s": summary.get("simulated_time_s"),
+           "max_abs_lateral_displacement_mm": summary.get("max_abs_lateral_displacement_mm"),
+           "max_abs_attack_angle_mrad": summary.get("max_abs_attack_angle_mrad"),
+           "mode_changes": len(changes), "joint_b_changes": len(summary.get("joint_b_changes", [])),
+           "first_mode_change_s": min((c["time_s"] for c in changes), default=None)}
+    if error:
+        out["error"] = error
+    return out
+
+
+_RUNNERS = {"critical-speed": _run_critical_speed, "ride": _run_ride, "curving": _run_curving,
+            "cosim": _run_cosim}
+
+
+def one_line(exc) -> str:
+    msg = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
+
+
+def run_case(study_spec: dict, case: dict, fmu_bundle=None) -> dict:
+    """Run one case; never raises for a failing case.
+
+    Parameters
+    ----------
+    study_spec : dict
+        :meth:`Study.spec` (plus ``fmu_dir`` for co-simulation on a shared filesystem).
+    case : dict
+        One element of :func:`expand_cases`.
+    fmu_bundle : dict, optional
+        ``{"digest", "files": {name: bytes}, "controllers": {value: name}}``: the FMUs shipped
+        with the task (Dask); written once per worker process into its own folder.
+
+    Returns
+    -------
+    dict
+        ``case_id``, the analysis's figures and ``error`` (None, or ``"ErrorType: message"``
+        on one line when the case failed).
+    """
+    try:
+        inputs = resolved_inputs(study_spec, case["values"])
+        out = _RUNNERS[study_spec["analysis"]](study_spec, inputs, study_spec["options"], fmu_bundle)
+        out.setdefault("error", None)
+    except Exception as exc:  # one failing case must not stop the others
+        out = {"error": one_line(exc)}
+    out["case_id"] = case["case_id"]
+    return out
+
+
+def run_cases(study_spec: dict, cases: list, fmu_bundle=None) -> list:
+    """:func:`run_case` over a chunk of cases (the unit of work sent to a worker)."""
+    return [run_case(study_spec, c, fmu_bundle) for c in cases]
