@@ -25,12 +25,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bogie.analysis.ride import ride_response, ride_response_naive  # noqa: E402
-from bogie.analysis.stability import (  # noqa: E402
-    critical_speed,
-    critical_speed_fixed_scan,
-    critical_speed_map,
-)
+from bogie.analysis.ride import ride_response  # noqa: E402
+from bogie.analysis.stability import critical_speed, critical_speed_map  # noqa: E402
+from bogie.studies.executors import process_pool  # noqa: E402
+from bogie.units import KMH  # noqa: E402
+from bogie.verification.oracles import critical_speed_fixed_scan, ride_response_naive  # noqa: E402
 from vehicle_fmu.assembly import build_vehicle  # noqa: E402
 from vehicle_fmu.parameters import vehicle_parameters, with_values  # noqa: E402
 
@@ -58,16 +57,21 @@ def main(argv=None):
     t_naive, naive = best_of(lambda: [critical_speed_fixed_scan(model, lam) for lam in CONICITIES], repeat=1)
     results["critical_speed_table"] = {"fast_s": t_fast, "naive_1kmh_scan_s": t_naive, "speedup": t_naive / t_fast,
                                        "target_s": 0.5,
-                                       "critical_speeds_kmh": [r.critical_speed_kmh for r in table],
-                                       "naive_kmh": naive}
+                                       "critical_speeds_kmh": [None if r.critical_speed is None else
+                                                               r.critical_speed / KMH for r in table],
+                                       "naive_kmh": [None if v is None else v / KMH for v in naive]}
     print(f"critical-speed table (6 conicities): {t_fast:.3f} s   naive 1 km/h scan: {t_naive:.3f} s   "
           f"ratio {t_naive / t_fast:.1f}x   (target < 0.5 s)")
 
     n = 20 if args.quick else 50
     base = vehicle_parameters("model-1-set-2")
     ke = np.geomspace(1e6, 1e9, n)
-    t2, _ = best_of(lambda: critical_speed_map(base, "ke1", ke, "ke2", ke, conicity=0.1, workers=2), repeat=1)
-    t1, _ = best_of(lambda: critical_speed_map(base, "ke1", ke, "ke2", ke, conicity=0.1, workers=1), repeat=1)
+    def on_pool():
+        with process_pool(2) as pool:
+            return critical_speed_map(base, "ke1", ke, "ke2", ke, conicity=0.1, executor=pool)
+
+    t2, _ = best_of(on_pool, repeat=1)
+    t1, _ = best_of(lambda: critical_speed_map(base, "ke1", ke, "ke2", ke, conicity=0.1), repeat=1)
     sub = np.geomspace(1e6, 1e9, 5)
 
     def naive_subgrid():
@@ -84,8 +88,8 @@ def main(argv=None):
           f"naive 1 km/h scan (5x5 timed, scaled) {t_naive_map:.0f} s   ratio {t_naive_map / t2:.0f}x   (target < 30 s)")
 
     ride_model = build_vehicle(vehicle_parameters("model-2-set-2"))
-    t_ride, _ = best_of(lambda: ride_response(ride_model, 200.0, 0.1, n_freq=2000))
-    t_ride_naive, _ = best_of(lambda: ride_response_naive(ride_model, 200.0, 0.1, n_freq=2000), repeat=1)
+    t_ride, _ = best_of(lambda: ride_response(ride_model, 200.0 * KMH, 0.1, n_freq=2000))
+    t_ride_naive, _ = best_of(lambda: ride_response_naive(ride_model, 200.0 * KMH, 0.1, n_freq=2000), repeat=1)
     results["ride_spectrum"] = {"n_freq": 2000, "batched_s": t_ride, "naive_per_frequency_s": t_ride_naive,
                                 "speedup": t_ride_naive / t_ride, "target_s": 0.3}
     print(f"ride spectrum (2000 frequencies): {t_ride:.3f} s   naive per-frequency inverse: {t_ride_naive:.3f} s   "

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def main(argv=None) -> int:
-    from bogie.studies.sweep import run_study, study_from_dict
+    from bogie.studies import run_study, study_from_dict
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=50, help="grid points per axis (default 50)")

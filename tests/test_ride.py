@@ -20,16 +20,14 @@ except ImportError:  # pytest run from outside the project root
 
 from bogie.analysis import comfort
 from bogie.analysis.ride import (
-    KMH,
-    MG,
     POINTS,
     STROKES,
     ride_response,
-    ride_response_naive,
-    simulate_ride_time_domain,
     transfer_functions,
     wheelset_delays,
 )
+from bogie.units import KMH
+from bogie.verification.oracles import ride_response_naive, simulate_ride_time_domain
 from bogie_core.errors import InstabilityError, ParameterError
 from track_fmu.irregularities import IrregularityField
 from vehicle_fmu.assembly import build_vehicle
@@ -46,13 +44,13 @@ MODEL_1 = build_vehicle(vehicle_parameters("model-1-set-2", {"c_spsi": 1e6}))
 
 @pytest.fixture(scope="module")
 def fd():
-    return ride_response(MODEL_1, SPEED_KMH, CONICITY)
+    return ride_response(MODEL_1, V, CONICITY)
 
 
 @pytest.fixture(scope="module")
 def td_periodic():
     # 200 s at 2 ms: 100 000 FOH steps (two passes), about 1 s.
-    return simulate_ride_time_domain(MODEL_1, SPEED_KMH, CONICITY, seed=1, duration=200.0, dt=2e-3)
+    return simulate_ride_time_domain(MODEL_1, V, CONICITY, seed=1, duration=200.0, dt=2e-3)
 
 
 def _rel(a, b):
@@ -88,21 +86,21 @@ PERIODIC_RTOL = 0.015
 
 
 def test_time_domain_periodic_unweighted_rms(fd, td_periodic):
-    rms = td_periodic.rms_mg()
+    rms = td_periodic.rms()
     for p in POINTS:
-        assert _rel(rms[p], fd.rms_mg[p]) < PERIODIC_RTOL, p
+        assert _rel(rms[p], fd.rms[p]) < PERIODIC_RTOL, p
 
 
 def test_time_domain_periodic_wd_weighted_rms(fd, td_periodic):
-    w = td_periodic.weighted_rms_mg()
+    w = td_periodic.weighted_rms()
     for p in POINTS:
-        assert _rel(w[p], fd.weighted_rms_continuous_mg[p]) < PERIODIC_RTOL, p
+        assert _rel(w[p], fd.weighted_rms_continuous[p]) < PERIODIC_RTOL, p
 
 
 def test_time_domain_periodic_strokes(fd, td_periodic):
-    s = td_periodic.stroke_rms_mm()
+    s = td_periodic.stroke_rms()
     for k in STROKES:
-        assert _rel(s[k], fd.stroke_rms_mm[k]) < PERIODIC_RTOL, k
+        assert _rel(s[k], fd.stroke_rms[k]) < PERIODIC_RTOL, k
 
 
 def test_time_domain_periodic_band_0p5_10hz(fd, td_periodic):
@@ -130,8 +128,8 @@ def test_quadrature_budget(fd):
     rows = ride.acceleration_rows(MODEL_1)
     for i, p in enumerate(POINTS):
         g = (2 * np.pi * fk) ** 4 * (np.abs(H_a @ rows[i]) ** 2 * S_a + np.abs(H_c @ rows[i]) ** 2 * S_c)
-        rms = math.sqrt(np.sum(g * wts) / T) / MG
-        assert _rel(rms, fd.rms_mg[p]) < 0.006, p
+        rms = math.sqrt(np.sum(g * wts) / T)
+        assert _rel(rms, fd.rms[p]) < 0.006, p
 
 
 def test_time_grid_and_geometric_lags(td_periodic):
@@ -177,7 +175,7 @@ def test_time_domain_random_field_statistical(fd):
     T, warm = 300.0, 20.0
     field = IrregularityField.from_source("thesis", 5, band=(0.1 / V, 100.0 / V), n_components=2000)
     field = field.with_grid(-warm * V - 25.0, T * V + 25.0, 0.02)
-    td = simulate_ride_time_domain(MODEL_1, SPEED_KMH, CONICITY, duration=T, dt=2e-3, field=field,
+    td = simulate_ride_time_domain(MODEL_1, V, CONICITY, duration=T, dt=2e-3, field=field,
                                    warmup=warm)
     assert not td.periodic and td.t[0] == 0.0
     f = fd.f
@@ -186,13 +184,13 @@ def test_time_domain_random_field_statistical(fd):
         sigma = math.sqrt(np.trapezoid(G ** 2, f) / T) / (2.0 * np.trapezoid(G, f))
         return 4.0 * sigma + 0.01
 
-    w = td.weighted_rms_mg()
+    w = td.weighted_rms()
     for p in POINTS:
         G = fd.acceleration_psd[p] * comfort.wd_weighting(f) ** 2
-        assert _rel(w[p], fd.weighted_rms_continuous_mg[p]) < tol(G), p
-    s = td.stroke_rms_mm()
+        assert _rel(w[p], fd.weighted_rms_continuous[p]) < tol(G), p
+    s = td.stroke_rms()
     for k in STROKES:
-        assert _rel(s[k], fd.stroke_rms_mm[k]) < tol(fd.stroke_psd[k]), k
+        assert _rel(s[k], fd.stroke_rms[k]) < tol(fd.stroke_psd[k]), k
 
 
 def test_printed_delay_sign_is_refuted_by_time_domain(td_periodic):
@@ -200,11 +198,11 @@ def test_printed_delay_sign_is_refuted_by_time_domain(td_periodic):
     # conjugate of E[U_i U_j^*] for u_j(t) = u_1(t - tau_j) and q ~ exp(+i w t).
     # The time domain (which never uses tau_j) sides with the Fourier sign.
     kw = dict(n_freq=600)
-    good = ride_response_naive(MODEL_1, SPEED_KMH, CONICITY, delay_convention="fourier", **kw)
-    printed = ride_response_naive(MODEL_1, SPEED_KMH, CONICITY, delay_convention="as-printed", **kw)
-    td = td_periodic.rms_mg()
-    assert _rel(td["C"], good.rms_mg["C"]) < PERIODIC_RTOL
-    assert _rel(td["C"], printed.rms_mg["C"]) > 0.1
+    good = ride_response_naive(MODEL_1, V, CONICITY, delay_convention="fourier", **kw)
+    printed = ride_response_naive(MODEL_1, V, CONICITY, delay_convention="as-printed", **kw)
+    td = td_periodic.rms()
+    assert _rel(td["C"], good.rms["C"]) < PERIODIC_RTOL
+    assert _rel(td["C"], printed.rms["C"]) > 0.1
 
 
 # --------------------------------------------------------------------------
@@ -214,16 +212,16 @@ def test_printed_delay_sign_is_refuted_by_time_domain(td_periodic):
                                                ("conventional", None)])
 def test_naive_equals_batched(preset, overrides):
     model = build_vehicle(vehicle_parameters(preset, overrides))
-    fast = ride_response(model, SPEED_KMH, CONICITY)
-    slow = ride_response_naive(model, SPEED_KMH, CONICITY)
+    fast = ride_response(model, V, CONICITY)
+    slow = ride_response_naive(model, V, CONICITY)
     assert fast.method == "batched" and slow.method == "naive"
     for p in POINTS:
-        assert _rel(fast.weighted_rms_mg[p], slow.weighted_rms_mg[p]) < 1e-9
-        assert _rel(fast.weighted_rms_continuous_mg[p], slow.weighted_rms_continuous_mg[p]) < 1e-9
-        assert _rel(fast.rms_mg[p], slow.rms_mg[p]) < 1e-9
+        assert _rel(fast.weighted_rms[p], slow.weighted_rms[p]) < 1e-9
+        assert _rel(fast.weighted_rms_continuous[p], slow.weighted_rms_continuous[p]) < 1e-9
+        assert _rel(fast.rms[p], slow.rms[p]) < 1e-9
         np.testing.assert_allclose(fast.band_proportions[p], slow.band_proportions[p], rtol=1e-9)
     for k in STROKES:
-        assert _rel(fast.stroke_rms_mm[k], slow.stroke_rms_mm[k]) < 1e-9
+        assert _rel(fast.stroke_rms[k], slow.stroke_rms[k]) < 1e-9
     np.testing.assert_allclose(fast.H_alignment, slow.H_alignment, rtol=1e-8, atol=1e-14)
 
 
@@ -252,7 +250,7 @@ def test_low_frequency_psd_is_w4_times_track_psd():
     # low frequency, S_acc(P) -> w^4 (S_a + (r0/2a0)^2 S_c) at every point, and
     # the strokes vanish relative to the track displacement.
     p = MODEL_1.params
-    r = ride_response(MODEL_1, SPEED_KMH, CONICITY, f_min=1e-4, f_max=1e-3, n_freq=20)
+    r = ride_response(MODEL_1, V, CONICITY, f_min=1e-4, f_max=1e-3, n_freq=20)
     S_a, S_c = ride.track_temporal_psd(r.f, V)
     ref = (2 * np.pi * r.f) ** 4 * (S_a + (p.r0 / (2 * p.a0)) ** 2 * S_c)
     for pt in POINTS:
@@ -269,7 +267,7 @@ def test_psd_units_and_indices_consistent(fd):
     np.testing.assert_allclose(S_a, alignment_psd(fd.f / V, "thesis") / V)
     # Eq. (5-7) with Table 5.1 and the continuous W_d filter agree closely
     for p in POINTS:
-        assert _rel(fd.weighted_rms_mg[p], fd.weighted_rms_continuous_mg[p]) < 0.02
+        assert _rel(fd.weighted_rms[p], fd.weighted_rms_continuous[p]) < 0.02
         np.testing.assert_allclose(np.sum(fd.band_proportions[p] ** 2), 1.0, rtol=1e-9)  # Eq. (5-16b)
     # at h0 = 0 the middle point sees only y_b, and A/E differ by the yaw sign
     rows = ride.acceleration_rows(MODEL_1)
@@ -293,35 +291,35 @@ def test_to_dict_is_json(fd):
 # --------------------------------------------------------------------------
 @pytest.mark.parametrize("speed", [0.0, -10.0, float("nan"), float("inf"), None, "fast"])
 def test_bad_speed(speed):
-    with pytest.raises(ParameterError, match="speed_kmh"):
+    with pytest.raises(ParameterError, match="speed"):
         ride_response(MODEL_1, speed, CONICITY)
-    with pytest.raises(ValueError, match="speed_kmh"):
+    with pytest.raises(ValueError, match="speed"):
         simulate_ride_time_domain(MODEL_1, speed, CONICITY, duration=10.0)
 
 
 @pytest.mark.parametrize("conicity", [0.0, -0.1, float("nan")])
 def test_bad_conicity(conicity):
     with pytest.raises(ParameterError, match="conicity"):
-        ride_response(MODEL_1, SPEED_KMH, conicity)
+        ride_response(MODEL_1, V, conicity)
     with pytest.raises(ParameterError, match="conicity"):
-        ride_response_naive(MODEL_1, SPEED_KMH, conicity, n_freq=10)
+        ride_response_naive(MODEL_1, V, conicity, n_freq=10)
 
 
 def test_bad_track_and_band():
     with pytest.raises(ParameterError, match="nope"):
-        ride_response(MODEL_1, SPEED_KMH, CONICITY, track="nope")
+        ride_response(MODEL_1, V, CONICITY, track="nope")
     with pytest.raises(ParameterError):
-        simulate_ride_time_domain(MODEL_1, SPEED_KMH, CONICITY, track="fra9", duration=10.0)
+        simulate_ride_time_domain(MODEL_1, V, CONICITY, track="fra9", duration=10.0)
     with pytest.raises(ParameterError, match="f_max"):
-        ride_response(MODEL_1, SPEED_KMH, CONICITY, f_min=10.0, f_max=1.0)
+        ride_response(MODEL_1, V, CONICITY, f_min=10.0, f_max=1.0)
     with pytest.raises(ParameterError, match="n_freq"):
-        ride_response(MODEL_1, SPEED_KMH, CONICITY, n_freq=1)
+        ride_response(MODEL_1, V, CONICITY, n_freq=1)
     with pytest.raises(ParameterError, match="dt"):
-        simulate_ride_time_domain(MODEL_1, SPEED_KMH, CONICITY, duration=10.0, dt=0.01)  # f_max 100 Hz
+        simulate_ride_time_domain(MODEL_1, V, CONICITY, duration=10.0, dt=0.01)  # f_max 100 Hz
 
 
 def test_unstable_vehicle_has_no_ride_response():
     # Model I Set 2 without secondary yaw damping: critical speed ~316 km/h at lambda = 0.1
     model = build_vehicle(vehicle_parameters("model-1-set-2"))
     with pytest.raises(InstabilityError, match="unstable"):
-        ride_response(model, 400.0, CONICITY)
+        ride_response(model, 400.0 * KMH, CONICITY)

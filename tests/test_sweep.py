@@ -18,6 +18,7 @@ from bogie.studies import (
     validate_study,
 )
 from bogie.studies import executors, runners
+from bogie.units import KMH, to_kmh_rounded
 from vehicle_fmu.parameters import vehicle_parameters
 from bogie_core.errors import StudyError  # noqa: E402
 
@@ -187,8 +188,8 @@ def test_small_map_local_pool(small_local):
     from vehicle_fmu.assembly import build_vehicle
 
     model = build_vehicle(vehicle_parameters("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
-    direct = critical_speed(model, 0.1, vmax_kmh=400, scan_step_kmh=40, tolerance_kmh=5, classify=False)
-    assert rows[6]["critical_speed_kmh"] == direct.critical_speed_kmh
+    direct = critical_speed(model, 0.1, vmax=400 * KMH, scan_step=40 * KMH, tolerance=5 * KMH, classify=False)
+    assert rows[6]["critical_speed_kmh"] == to_kmh_rounded(direct.critical_speed)
     assert [p.name for p in res.plot_paths] == ["critical_speed_kmh.png"] and res.plot_paths[0].stat().st_size
     if res.parquet_path is not None:
         import pyarrow.parquet as pq

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from bogie.analysis.curving import steady_curving
+from bogie.units import MM, MRAD
 from bogie.analysis.transition import kinematic_transition, thesis_transition_route
 from bogie_core.errors import ModelError
 from vehicle_fmu.assembly import build_vehicle
@@ -20,10 +21,10 @@ def test_kinematic_state_settles_to_steady_curving(preset):
     R = route.sections[-1].radius
     steady = steady_curving(model, R, 0.3)
     y_end = res.lateral_displacement[-1] * 1e3
-    peak = np.abs(steady.lateral_displacement_mm).max()
-    assert np.allclose(y_end, steady.lateral_displacement_mm, atol=0.01 * peak)
+    peak = np.abs(steady.lateral_displacement / MM).max()
+    assert np.allclose(y_end, steady.lateral_displacement / MM, atol=0.01 * peak)
     psi_end = res.attack_angle[-1] * 1e3
-    assert np.allclose(psi_end, steady.attack_angle_mrad, atol=0.01 * max(np.abs(steady.attack_angle_mrad).max(), 0.1))
+    assert np.allclose(psi_end, steady.attack_angle / MRAD, atol=0.01 * max(np.abs(steady.attack_angle / MRAD).max(), 0.1))
 
 
 def test_perfect_steering_vehicle_aligns_better_than_conventional_on_transition():

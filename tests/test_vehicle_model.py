@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from bogie.units import KMH, MRAD
 from bogie_core.errors import ModelError, ParameterError, UnknownNameError
 from vehicle_fmu.assembly import (
     LinearRailSystem,
@@ -188,7 +189,7 @@ def test_closed_form_critical_speed_of_wheelset_on_springs(lam):
     p = vehicle_parameters("conventional")
     ky, kpsi = 5e6, 10e6
     sys_ = _wheelset_on_springs(ky, kpsi, p)
-    got = critical_speed(sys_, lam, vmax_kmh=3000, tolerance_kmh=0.001, classify=False).critical_speed_kmh
+    got = critical_speed(sys_, lam, vmax=3000 * KMH, tolerance=0.001 * KMH, classify=False).critical_speed / KMH
     a0, r0, Iw, m, f11, f22 = p.a0, p.r0, p.I_wz, p.m_w, p.f11, p.f22
     X = Iw * f22 + m * f11 * a0 ** 2
     vc = math.sqrt(4 * a0 * r0 * X * (f11 * a0 ** 2 * ky + f22 * kpsi) / (4 * lam * X ** 2 - a0 * r0 * (Iw * ky - m * kpsi) ** 2))
@@ -222,8 +223,8 @@ def test_perfect_steering_on_uniform_curves(preset, radius, lam):
     m = model(preset)
     res = steady_curving(m, radius, lam, 0.0)
     p = m.params
-    assert np.abs(res.attack_angle_mrad).max() < 1e-9
-    assert np.allclose(res.lateral_displacement_mm, -p.a0 * p.r0 / (lam * radius) * 1e3, rtol=1e-9)
+    assert np.abs(res.attack_angle / MRAD).max() < 1e-9
+    assert np.allclose(res.lateral_displacement, -p.a0 * p.r0 / (lam * radius), rtol=1e-9)
 
 
 @pytest.mark.parametrize("preset, joint_b", [("conventional", "free"), ("model-1-set-2", "locked"),
@@ -236,7 +237,7 @@ def test_no_perfect_steering_for_conventional_forms(preset, joint_b):
     extra = {"e_l1": 0.1} if joint_b == "free" else {}
     m = model(preset, joint_b, **extra)
     res = steady_curving(m, 200.0, 0.3)
-    assert np.abs(res.attack_angle_mrad).max() > 0.01
+    assert np.abs(res.attack_angle / MRAD).max() > 0.01
     assert not perfect_steering_report(m)["perfect_steering"]
     assert perfect_steering_report(model("model-2-set-2"))["perfect_steering"]
 
@@ -252,7 +253,7 @@ def test_lateral_force_balance_under_cant_deficiency():
             res = steady_curving(m, 200.0, 0.3, phi_d)
             p = m.params
             total_weight = (4 * p.m_w + 2 * p.m_T + p.m_b) * p.g
-            assert 2 * p.f22 * np.sum(res.attack_angle_mrad * 1e-3) == pytest.approx(total_weight * phi_d, rel=1e-9)
+            assert 2 * p.f22 * np.sum(res.attack_angle) == pytest.approx(total_weight * phi_d, rel=1e-9)
 
 
 def test_unconstrained_wheelset_cant_deficiency_section_3_4():
@@ -276,9 +277,9 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
         p = m.params
         share = (4 * p.m_w + 2 * p.m_T + p.m_b) * p.g * 0.11 / (8 * p.f22)
         res = steady_curving(m, 200.0, 0.3, -0.11)
-        assert np.abs(res.attack_angle_mrad * 1e-3).max() < 3 * share
+        assert np.abs(res.attack_angle).max() < 3 * share
     conv = steady_curving(model("conventional", g=10.0), 200.0, 0.3, -0.11)
-    assert np.abs(conv.attack_angle_mrad).max() > 4.0
+    assert np.abs(conv.attack_angle / MRAD).max() > 4.0
 
 
 @pytest.mark.parametrize("preset, errors, expected_kNm", [
@@ -333,13 +334,13 @@ def test_instability_classes_model_1_set_2():
 
     m = model("model-1-set-2")
     low = critical_speed(m, 0.01)
-    assert low.critical_speed_kmh == 0.0 and low.instability == "low-speed"
+    assert low.critical_speed == 0.0 and low.instability == "low-speed"
     one = critical_speed(m, 0.05)
     assert one.instability == "dynamic-low-conicity" and one.mode.bogie in ("leading", "trailing")
     both = critical_speed(m, 0.3)
     assert both.instability == "conventional"
-    assert one.critical_speed_kmh < critical_speed(m, 0.075).critical_speed_kmh  # rises with conicity in O2
-    assert both.critical_speed_kmh < critical_speed(m, 0.2).critical_speed_kmh  # falls with conicity in O1
+    assert one.critical_speed < critical_speed(m, 0.075).critical_speed  # rises with conicity in O2
+    assert both.critical_speed < critical_speed(m, 0.2).critical_speed  # falls with conicity in O1
 
 
 def test_conventional_vehicle_both_bogies_and_stable_to_high_speed():
@@ -352,11 +353,12 @@ def test_conventional_vehicle_both_bogies_and_stable_to_high_speed():
 
 def test_critical_speed_bracketing_matches_fine_scan():
     # The bracketing + bisection result must lie within one step of the naive 1 km/h scan (its resolution).
-    from bogie.analysis.stability import critical_speed, critical_speed_fixed_scan
+    from bogie.analysis.stability import critical_speed
+    from bogie.verification.oracles import critical_speed_fixed_scan
 
     m = model("model-2-set-2")
-    fast = critical_speed(m, 0.2, classify=False).critical_speed_kmh
-    naive = critical_speed_fixed_scan(m, 0.2, step_kmh=1.0)
+    fast = critical_speed(m, 0.2, classify=False).critical_speed / KMH
+    naive = critical_speed_fixed_scan(m, 0.2, step=1.0 * KMH) / KMH
     assert naive - 1.0 <= fast <= naive
 
 

@@ -10,7 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from bogie.units import MM, MRAD
 from bogie_core.errors import ParameterError
+from vehicle_fmu.assembly import nullity
 from vehicle_fmu.steady import perfect_steering_residual, steady_curving_state
 
 
@@ -40,14 +42,19 @@ class CurvingResult:
     radius : float [m]
     cant_deficiency : float [rad]
     conicity : float [-]
-    lateral_displacement_mm, attack_angle_mrad, resultant_creepage : ndarray
-    lever_angles_mrad : ndarray
-        One per lever (Model I: TL outboard, TL inboard, TR outboard, TR inboard; Model II: TL, TR).
+    lateral_displacement : ndarray
+        Lateral displacement of each wheelset from the track centre [m].
+    attack_angle : ndarray
+        Attack angle of each wheelset [rad].
+    resultant_creepage : ndarray
+        Resultant creepage of each wheelset [-].
+    lever_angles : ndarray
+        Angle of each lever [rad] (Model I: TL outboard, TL inboard, TR outboard, TR inboard; Model II: TL, TR).
     lever_names : tuple
-    joint_b_displacement_mm : ndarray
-        d * psi_L, the shift of joint B (Li, thesis, Table 7.1).
-    pure_rolling_mm : float
-        Eq. (2-16) for comparison.
+    joint_b_displacement : ndarray
+        d * psi_L, the shift of joint B [m] (Li, thesis, Table 7.1).
+    pure_rolling : float
+        Eq. (2-16) for comparison [m].
     flange_contact : bool
         Any wheelset beyond the flange clearance.
     F_E : ndarray (17,)
@@ -57,25 +64,26 @@ class CurvingResult:
     radius: float
     cant_deficiency: float
     conicity: float
-    lateral_displacement_mm: np.ndarray
-    attack_angle_mrad: np.ndarray
+    lateral_displacement: np.ndarray
+    attack_angle: np.ndarray
     resultant_creepage: np.ndarray
-    lever_angles_mrad: np.ndarray
+    lever_angles: np.ndarray
     lever_names: tuple
-    joint_b_displacement_mm: np.ndarray
-    pure_rolling_mm: float
+    joint_b_displacement: np.ndarray
+    pure_rolling: float
     flange_contact: bool
     F_E: np.ndarray
 
     def to_dict(self):
+        """The report form (CLI JSON): displacements in mm, angles in mrad."""
         return {
             "radius_m": self.radius, "cant_deficiency_rad": self.cant_deficiency, "conicity": self.conicity,
-            "lateral_displacement_mm": self.lateral_displacement_mm.tolist(),
-            "attack_angle_mrad": self.attack_angle_mrad.tolist(),
+            "lateral_displacement_mm": (self.lateral_displacement / MM).tolist(),
+            "attack_angle_mrad": (self.attack_angle / MRAD).tolist(),
             "resultant_creepage": self.resultant_creepage.tolist(),
-            "lever_angles_mrad": dict(zip(self.lever_names, self.lever_angles_mrad.tolist())),
-            "joint_b_displacement_mm": dict(zip(self.lever_names, self.joint_b_displacement_mm.tolist())),
-            "pure_rolling_mm": self.pure_rolling_mm, "flange_contact": self.flange_contact,
+            "lever_angles_mrad": dict(zip(self.lever_names, (self.lever_angles / MRAD).tolist())),
+            "joint_b_displacement_mm": dict(zip(self.lever_names, (self.joint_b_displacement / MM).tolist())),
+            "pure_rolling_mm": self.pure_rolling / MM, "flange_contact": self.flange_contact,
         }
 
 
@@ -108,11 +116,11 @@ def steady_curving(model, radius: float, conicity: float, cant_deficiency: float
     y = s.wheelsets.lateral_displacement
     return CurvingResult(
         radius=float(radius), cant_deficiency=float(cant_deficiency), conicity=float(conicity),
-        lateral_displacement_mm=y * 1e3, attack_angle_mrad=s.wheelsets.attack_angle * 1e3,
-        resultant_creepage=s.wheelsets.resultant_creepage, lever_angles_mrad=s.lever_angles * 1e3,
+        lateral_displacement=y, attack_angle=s.wheelsets.attack_angle,
+        resultant_creepage=s.wheelsets.resultant_creepage, lever_angles=s.lever_angles,
         lever_names=tuple(lv.name for lv in model.topology.levers),
-        joint_b_displacement_mm=s.lever_angles * p.d * 1e3,
-        pure_rolling_mm=pure_rolling_displacement(p, conicity, radius) * 1e3,
+        joint_b_displacement=s.lever_angles * p.d,
+        pure_rolling=pure_rolling_displacement(p, conicity, radius),
         flange_contact=bool(np.any(np.abs(y) > p.flange_clearance)), F_E=s.F_E,
     )
 
@@ -153,8 +161,6 @@ def perfect_steering_report(model) -> dict:
         ``nullity`` (P), ``max_residual_elastic_force`` [N or N*m] on a 1000 m
         curve after the bodies' rigid lateral shift, and ``perfect_steering``.
     """
-    from vehicle_fmu.assembly import nullity
-
     resid = perfect_steering_residual(model, 1.0 / 1000.0)
     scale = max(float(np.abs(model.E).max()) * 1e-3, 1.0)  # force of a 1 mm / 1 mrad deformation
     return {"nullity": nullity(model.E), "max_residual_elastic_force": float(np.abs(resid).max()),

@@ -11,6 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 
+from bogie.units import KMH, MM, MRAD  # noqa: E402
+
 
 def _save(fig, path):
     fig.tight_layout()
@@ -21,13 +23,13 @@ def _save(fig, path):
 def plot_curving(results, path, title=""):
     """Wheelset lateral displacement and attack angle versus conicity (Li, thesis, Fig. 3.5, 3.13)."""
     lam = np.array([r.conicity for r in results])
-    y = np.array([r.lateral_displacement_mm for r in results])
-    psi = np.array([r.attack_angle_mrad for r in results])
+    y = np.array([r.lateral_displacement for r in results]) / MM
+    psi = np.array([r.attack_angle for r in results]) / MRAD
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     for i in range(4):
         ax1.plot(lam, y[:, i], marker="o", label=f"wheelset {i + 1}")
         ax2.plot(lam, psi[:, i], marker="o", label=f"wheelset {i + 1}")
-    ax1.plot(lam, [r.pure_rolling_mm for r in results], "k--", label="pure rolling line")
+    ax1.plot(lam, [r.pure_rolling / MM for r in results], "k--", label="pure rolling line")
     ax1.set_xlabel("conicity [-]"), ax1.set_ylabel("lateral displacement [mm]")
     ax2.set_xlabel("conicity [-]"), ax2.set_ylabel("attack angle [mrad]")
     ax1.legend(fontsize=8), ax1.grid(True), ax2.grid(True)
@@ -40,8 +42,8 @@ def plot_transition(results, path, title=""):
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for res in results:
         for i in range(4):
-            ax1.plot(res.distance, res.lateral_displacement[:, i] * 1e3, label=f"w{i + 1}, lambda={res.conicity:g}")
-            ax2.plot(res.distance, res.attack_angle[:, i] * 1e3)
+            ax1.plot(res.distance, res.lateral_displacement[:, i] / MM, label=f"w{i + 1}, lambda={res.conicity:g}")
+            ax2.plot(res.distance, res.attack_angle[:, i] / MRAD)
     ax1.set_ylabel("lateral displacement [mm]"), ax2.set_ylabel("attack angle [mrad]")
     ax2.set_xlabel("carbody-centre distance [m]")
     ax1.legend(fontsize=7, ncol=2), ax1.grid(True), ax2.grid(True)
@@ -53,11 +55,11 @@ def plot_stability(results, root_locus, path, title=""):
     """Critical speed versus conicity (Fig. 4.4) and a root locus (Fig. 4.1)."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     lam = [r.conicity for r in results]
-    v = [np.nan if r.critical_speed_kmh is None else r.critical_speed_kmh for r in results]
+    v = [np.nan if r.critical_speed is None else r.critical_speed / KMH for r in results]
     ax1.plot(lam, v, marker="o")
     ax1.set_xlabel("conicity [-]"), ax1.set_ylabel("critical speed [km/h]"), ax1.grid(True)
     if root_locus is not None:
-        ax2.plot(root_locus["speeds_kmh"], root_locus["real"], ".", ms=2, color="tab:blue")
+        ax2.plot(root_locus["speeds"] / KMH, root_locus["real"], ".", ms=2, color="tab:blue")
         ax2.axhline(0, color="k", lw=0.8)
         ax2.set_ylim(max(root_locus["real"].min(), -20), max(2.0, root_locus["real"].max() * 1.1))
         ax2.set_xlabel("speed [km/h]"), ax2.set_ylabel("eigenvalue real part [1/s]")
@@ -71,7 +73,7 @@ def plot_map(cmap, path, title=""):
     """Critical-speed contours over two parameters (Figs 4.8-4.17)."""
     fig, ax = plt.subplots(figsize=(6, 5))
     X, Y = np.meshgrid(cmap.x, cmap.y)
-    Z = np.ma.masked_invalid(cmap.critical_speed_kmh)
+    Z = np.ma.masked_invalid(cmap.critical_speed / KMH)
     cs = ax.contourf(X, Y, Z, levels=12)
     fig.colorbar(cs, ax=ax, label="critical speed [km/h]")
     if cmap.x.min() > 0 and cmap.x.max() / cmap.x.min() > 50:
@@ -88,7 +90,7 @@ def plot_ride(results, path, title=""):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for res in results:
         for point in ("A", "C", "E"):
-            ax1.loglog(res.f, res.acceleration_psd[point], label=f"{point}, {res.speed_kmh:g} km/h, lambda={res.conicity:g}")
+            ax1.loglog(res.f, res.acceleration_psd[point], label=f"{point}, {res.speed / KMH:g} km/h, lambda={res.conicity:g}")
         for name, psd in res.stroke_psd.items():
             ax2.loglog(res.f, psd, label=name)
     ax1.set_xlabel("frequency [Hz]"), ax1.set_ylabel("acceleration PSD [(m/s^2)^2/Hz]")

@@ -21,17 +21,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from bogie.units import KMH, to_kmh_rounded
 from bogie_core.errors import ParameterError
+from vehicle_fmu.assembly import build_vehicle
+from vehicle_fmu.parameters import effective_stiffnesses, lever_lengths, with_values
 from vehicle_fmu.state_space import state_matrices
 from vehicle_fmu.topology import DOF_NAMES, N_DOF
 
-KMH = 1.0 / 3.6
 STABILITY_TOLERANCE = 1e-9  # [1/s] real parts above this count as unstable
 _LEADING = [i for i, n in enumerate(DOF_NAMES) if n.endswith(("w1", "w2", "TL"))]
 _TRAILING = [i for i, n in enumerate(DOF_NAMES) if n.endswith(("w3", "w4", "TR"))]
 
 
-def eigenvalues_vs_speed(model, conicity: float, speeds_kmh) -> np.ndarray:
+def eigenvalues_vs_speed(model, conicity: float, speeds) -> np.ndarray:
     """Eigenvalues [1/s] of the state matrix at each speed, shape (n_speeds, 34).
 
     Parameters
@@ -39,16 +41,15 @@ def eigenvalues_vs_speed(model, conicity: float, speeds_kmh) -> np.ndarray:
     model : VehicleModel
     conicity : float
         Equivalent conicity [-].
-    speeds_kmh : array_like
-        Speeds [km/h], > 0.
+    speeds : array_like
+        Speeds [m/s], > 0.
     """
-    speeds = np.asarray(speeds_kmh, dtype=float)
-    return np.linalg.eigvals(state_matrices(model, speeds * KMH, conicity))
+    return np.linalg.eigvals(state_matrices(model, np.asarray(speeds, dtype=float), conicity))
 
 
-def max_real_part(model, conicity, speeds_kmh) -> np.ndarray:
-    """Largest eigenvalue real part [1/s] at each speed [km/h]."""
-    return eigenvalues_vs_speed(model, conicity, speeds_kmh).real.max(axis=1)
+def max_real_part(model, conicity, speeds) -> np.ndarray:
+    """Largest eigenvalue real part [1/s] at each speed [m/s]."""
+    return eigenvalues_vs_speed(model, conicity, speeds).real.max(axis=1)
 
 
 def _mode_scale(model):
@@ -114,51 +115,53 @@ class CriticalSpeedResult:
     Attributes
     ----------
     conicity : float
-    critical_speed_kmh : float or None
-        None when stable up to ``vmax_kmh``; 0.0 when unstable from rest.
+    critical_speed : float or None
+        Lowest unstable speed [m/s]; None when stable up to ``vmax``; 0.0 when unstable from rest.
     instability : str or None
         ``low-speed``, ``dynamic-low-conicity``, ``conventional`` or None.
     mode : CriticalMode or None
-    vmax_kmh : float
-        Upper end of the scan [km/h].
+    vmax : float
+        Upper end of the scan [m/s].
     evaluations : int
         Number of eigenvalue problems solved.
     """
 
     conicity: float
-    critical_speed_kmh: float | None
+    critical_speed: float | None
     instability: str | None
     mode: CriticalMode | None
-    vmax_kmh: float
+    vmax: float
     evaluations: int
 
     def to_dict(self):
-        d = asdict(self)
-        return d
+        """The report form (CLI JSON): speeds in km/h, ``critical_speed_kmh`` rounded to 0.001 km/h."""
+        return {"conicity": self.conicity, "critical_speed_kmh": to_kmh_rounded(self.critical_speed),
+                "instability": self.instability, "mode": None if self.mode is None else asdict(self.mode),
+                "vmax_kmh": to_kmh_rounded(self.vmax, 6), "evaluations": self.evaluations}
 
 
-def critical_speed(model, conicity: float, vmax_kmh: float = 540.0, scan_step_kmh: float = 10.0,
-                   tolerance_kmh: float = 0.1, vmin_kmh: float = 0.1, classify: bool = True,
+def critical_speed(model, conicity: float, vmax: float = 540.0 * KMH, scan_step: float = 10.0 * KMH,
+                   tolerance: float = 0.1 * KMH, vmin: float = 0.1 * KMH, classify: bool = True,
                    both_bogies_margin: float = 0.1) -> CriticalSpeedResult:
     """Lowest speed at which the vehicle is unstable.
 
     Brackets the first stable-to-unstable change on a grid vmin, scan_step,
     2*scan_step, ... vmax (all eigenvalue problems of the grid solved in one
-    batched call) and bisects it to ``tolerance_kmh``.
+    batched call) and bisects it to ``tolerance``.
 
     Parameters
     ----------
     model : VehicleModel
     conicity : float
         Equivalent conicity [-], > 0.
-    vmax_kmh : float
-        Upper end of the scan [km/h].
-    scan_step_kmh : float
-        Bracketing grid step [km/h]. An unstable window narrower than this can be missed.
-    tolerance_kmh : float
-        Bisection tolerance [km/h].
-    vmin_kmh : float
-        Lowest speed tested [km/h]; unstable there means "unstable from rest".
+    vmax : float
+        Upper end of the scan [m/s] (default 150 m/s = 540 km/h).
+    scan_step : float
+        Bracketing grid step [m/s] (default 10 km/h). An unstable window narrower than this can be missed.
+    tolerance : float
+        Bisection tolerance [m/s] (default 0.1 km/h).
+    vmin : float
+        Lowest speed tested [m/s] (default 0.1 km/h); unstable there means "unstable from rest".
     classify : bool
         Also classify the instability (one extra eigen-decomposition).
     both_bogies_margin : float
@@ -168,28 +171,28 @@ def critical_speed(model, conicity: float, vmax_kmh: float = 540.0, scan_step_km
     problems = []
     if not (np.isfinite(conicity) and conicity > 0):
         problems.append(f"conicity must be > 0, got {conicity!r}")
-    if not (np.isfinite(vmax_kmh) and vmax_kmh > vmin_kmh):
-        problems.append(f"vmax_kmh must be > {vmin_kmh} km/h, got {vmax_kmh!r}")
-    if not scan_step_kmh > 0 or not tolerance_kmh > 0:
-        problems.append("scan_step_kmh and tolerance_kmh must be > 0")
+    if not (np.isfinite(vmax) and vmax > vmin):
+        problems.append(f"vmax must be > {vmin:g} m/s ({vmin / KMH:g} km/h), got {vmax!r} m/s")
+    if not scan_step > 0 or not tolerance > 0:
+        problems.append("the scan step and the tolerance must be > 0")
     if problems:
         raise ParameterError(problems)
-    n = int(np.floor((vmax_kmh - vmin_kmh) / scan_step_kmh))
-    grid = vmin_kmh + scan_step_kmh * np.arange(n + 1)
-    if grid[-1] < vmax_kmh:
-        grid = np.append(grid, vmax_kmh)
+    n = int(np.floor((vmax - vmin) / scan_step))
+    grid = vmin + scan_step * np.arange(n + 1)
+    if grid[-1] < vmax:
+        grid = np.append(grid, vmax)
     rmax = max_real_part(model, conicity, grid)
     evaluations = len(grid)
     unstable = np.nonzero(rmax > STABILITY_TOLERANCE)[0]
     if len(unstable) == 0:
-        return CriticalSpeedResult(float(conicity), None, None, None, float(vmax_kmh), evaluations)
+        return CriticalSpeedResult(float(conicity), None, None, None, float(vmax), evaluations)
     k = int(unstable[0])
     if k == 0:
         vc = 0.0
-        v_probe = vmin_kmh
+        v_probe = vmin
     else:
         lo, hi = grid[k - 1], grid[k]
-        while hi - lo > tolerance_kmh:
+        while hi - lo > tolerance:
             mid = 0.5 * (lo + hi)
             evaluations += 1
             if max_real_part(model, conicity, [mid])[0] > STABILITY_TOLERANCE:
@@ -201,7 +204,7 @@ def critical_speed(model, conicity: float, vmax_kmh: float = 540.0, scan_step_km
     mode = None
     instability = None
     if classify:
-        A = state_matrices(model, [v_probe * KMH], conicity)[0]
+        A = state_matrices(model, [v_probe], conicity)[0]
         mode, _, _ = _classify_mode(model, A)
         evaluations += 1
         if vc == 0.0:
@@ -209,26 +212,11 @@ def critical_speed(model, conicity: float, vmax_kmh: float = 540.0, scan_step_km
         else:
             bogies = {mode.bogie} if mode.bogie != "both" else {"leading", "trailing"}
             if len(bogies) < 2:
-                A2 = state_matrices(model, [min(vc * (1 + both_bogies_margin), vmax_kmh) * KMH], conicity)[0]
+                A2 = state_matrices(model, [min(vc * (1 + both_bogies_margin), vmax)], conicity)[0]
                 bogies |= _unstable_bogies(model, A2)
                 evaluations += 1
             instability = "conventional" if len(bogies) == 2 else "dynamic-low-conicity"
-    return CriticalSpeedResult(float(conicity), round(float(vc), 3), instability, mode, float(vmax_kmh),
-                               evaluations)
-
-
-def critical_speed_fixed_scan(model, conicity: float, vmax_kmh: float = 540.0, step_kmh: float = 1.0):
-    """Naive baseline: the first unstable speed of a fixed 1 km/h scan, one eigenproblem per call.
-
-    Used only by the benchmark, to compare against :func:`critical_speed`.
-    """
-    v = step_kmh
-    while v <= vmax_kmh:
-        A = state_matrices(model, [v * KMH], conicity)[0]
-        if np.linalg.eigvals(A).real.max() > STABILITY_TOLERANCE:
-            return v
-        v += step_kmh
-    return None
+    return CriticalSpeedResult(float(conicity), float(vc), instability, mode, float(vmax), evaluations)
 
 
 def critical_speed_table(model, conicities, **kwargs) -> list:
@@ -236,18 +224,23 @@ def critical_speed_table(model, conicities, **kwargs) -> list:
     return [critical_speed(model, float(c), **kwargs) for c in conicities]
 
 
-def root_locus(model, conicity: float, speeds_kmh) -> dict:
+def root_locus(model, conicity: float, speeds) -> dict:
     """Eigenvalues versus speed for a root-locus plot.
+
+    Parameters
+    ----------
+    speeds : array_like
+        Speeds [m/s], > 0.
 
     Returns
     -------
     dict
-        ``speeds_kmh`` (n,), ``real`` and ``frequency_hz`` (n, 34), each row sorted by frequency.
+        ``speeds`` (n,) [m/s], ``real`` [1/s] and ``frequency_hz`` (n, 34), each row sorted by frequency.
     """
-    ev = eigenvalues_vs_speed(model, conicity, speeds_kmh)
+    ev = eigenvalues_vs_speed(model, conicity, speeds)
     order = np.argsort(np.abs(ev.imag), axis=1, kind="stable")
     ev = np.take_along_axis(ev, order, axis=1)
-    return {"speeds_kmh": np.asarray(speeds_kmh, float), "real": ev.real, "frequency_hz": np.abs(ev.imag) / (2 * np.pi)}
+    return {"speeds": np.asarray(speeds, float), "real": ev.real, "frequency_hz": np.abs(ev.imag) / (2 * np.pi)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -269,8 +262,6 @@ def minimum_conicities(params) -> dict:
         ``xi``, ``zeta_bar`` [-] and the equations used; empty for vehicle
         types without levers.
     """
-    from vehicle_fmu.parameters import effective_stiffnesses, lever_lengths
-
     ke = effective_stiffnesses(params)
     if not ke:
         return {}
@@ -306,14 +297,11 @@ def minimum_conicities(params) -> dict:
 # two-parameter critical-speed maps (Li, thesis, Figs 4.8-4.17, 7.9, 7.11)
 
 def _case_critical_speed(base_params, joint_b, values, conicity, kwargs):
-    from vehicle_fmu.assembly import build_vehicle
-    from vehicle_fmu.parameters import with_values
-
     values = dict(values)
     lam = float(values.pop("conicity", conicity))
     params = with_values(base_params, values)
     model = build_vehicle(params, joint_b)
-    return critical_speed(model, lam, classify=False, **kwargs).critical_speed_kmh
+    return critical_speed(model, lam, classify=False, **kwargs).critical_speed
 
 
 def _map_row(args):
@@ -329,46 +317,47 @@ class CriticalSpeedMap:
     ----------
     x_name, y_name : str
     x, y : ndarray
-    critical_speed_kmh : ndarray (len(y), len(x))
-        NaN where stable up to the scan limit.
+        Grid values [SI unit of each parameter].
+    critical_speed : ndarray (len(y), len(x))
+        Critical speed [m/s]; NaN where stable up to the scan limit.
+    conicity : float
     """
 
     x_name: str
     y_name: str
     x: np.ndarray
     y: np.ndarray
-    critical_speed_kmh: np.ndarray
+    critical_speed: np.ndarray
     conicity: float
 
     def to_dict(self):
-        v = self.critical_speed_kmh
+        """The report form (CLI JSON): ``critical_speed_kmh`` [km/h, rounded to 0.001], None where stable."""
         return {"x_name": self.x_name, "y_name": self.y_name, "x": self.x.tolist(), "y": self.y.tolist(),
                 "conicity": self.conicity,
-                "critical_speed_kmh": [[None if np.isnan(e) else float(e) for e in row] for row in v]}
+                "critical_speed_kmh": [[None if np.isnan(e) else to_kmh_rounded(e) for e in row]
+                                       for row in self.critical_speed]}
 
 
 def critical_speed_map(base_params, x_name: str, x_values, y_name: str, y_values, conicity: float = 0.1,
-                       joint_b: str = "free", workers: int = 1, progress=None, **kwargs) -> CriticalSpeedMap:
+                       joint_b: str = "free", executor=None, progress=None, **kwargs) -> CriticalSpeedMap:
     """Critical speed over a two-parameter grid.
 
     Parameters
     ----------
     base_params : VehicleParameters
     x_name, y_name : str
-        A parameter, a derived parameter (ke1, ke2, ke3, alpha) or ``conicity``.
+        A parameter, a derived parameter (:data:`vehicle_fmu.parameters.DERIVED_PARAMETERS`) or ``conicity``.
     x_values, y_values : array_like
         Grid values in the parameter's SI unit.
     conicity : float
         Conicity when it is not an axis [-].
-    workers : int
-        Processes to use (rows are distributed); 1 runs in this process.
+    executor : concurrent.futures.Executor, optional
+        Where the rows run (e.g. :func:`bogie.studies.executors.process_pool`); None: in this process.
     progress : callable, optional
         Called with the number of finished rows.
     **kwargs
-        Passed to :func:`critical_speed` (vmax_kmh, scan_step_kmh, tolerance_kmh).
+        Passed to :func:`critical_speed` (vmax, scan_step, tolerance [m/s]).
     """
-    from vehicle_fmu.parameters import with_values
-
     xs, ys = np.asarray(x_values, float), np.asarray(y_values, float)
     # refuse bad axes before any work: evaluate the four corners' parameter sets
     for x in (xs[0], xs[-1]):
@@ -378,18 +367,9 @@ def critical_speed_map(base_params, x_name: str, x_values, y_name: str, y_values
             with_values(base_params, vals)
     tasks = [(base_params, joint_b, x_name, xs, y_name, y, conicity, kwargs) for y in ys]
     rows = []
-    if workers <= 1:
-        for i, t in enumerate(tasks):
-            rows.append(_map_row(t))
-            if progress:
-                progress(i + 1)
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            for i, row in enumerate(ex.map(_map_row, tasks)):
-                rows.append(row)
-                if progress:
-                    progress(i + 1)
+    for i, row in enumerate(map(_map_row, tasks) if executor is None else executor.map(_map_row, tasks)):
+        rows.append(row)
+        if progress:
+            progress(i + 1)
     v = np.array([[np.nan if e is None else e for e in row] for row in rows], dtype=float)
     return CriticalSpeedMap(x_name, y_name, xs, ys, v, float(conicity))

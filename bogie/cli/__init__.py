@@ -13,7 +13,16 @@ import sys
 
 import numpy as np
 
+from bogie.analysis.curving import necessary_conicity, perfect_steering_report, steady_curving
+from bogie.analysis.ride import ride_response
+from bogie.analysis.stability import critical_speed, critical_speed_map, minimum_conicities, root_locus
+from bogie.analysis.transition import kinematic_transition, thesis_transition_route
+from bogie.cli import cosim, sweep
+from bogie.studies.axes import parse_axis
+from bogie.studies.executors import process_pool
+from bogie.units import KMH, MG, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import BogieError, ParameterError
+from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import (
     DERIVED_PARAMETERS,
     PARAMETER_SPECS,
@@ -22,6 +31,7 @@ from vehicle_fmu.parameters import (
     get_preset,
     parameter_source,
     parse_override,
+    unknown_parameter_message,
     vehicle_parameters,
 )
 
@@ -40,7 +50,8 @@ def _vehicle_options(p, default_preset="model-1-set-2"):
                    help="yaw-stiffness ratio k_ppsi/k_spsi of the locked form, ke kept at the preset value "
                         "(Eq. 7-2b, 7-3b); Model I/II only")
     g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a parameter in SI units, e.g. --set k_py=10e6 (repeatable; "
+                   help="override a parameter in SI units, e.g. --set k_py=10e6, or a derived one ("
+                        + ", ".join(DERIVED_PARAMETERS) + "), e.g. --set ke1=5e7 (repeatable; "
                         "`bogie presets --show PRESET` lists names and units)")
 
 
@@ -51,8 +62,6 @@ def _output_options(p):
 
 
 def _build(args):
-    from vehicle_fmu.assembly import build_vehicle
-
     overrides = dict(parse_override(s) for s in args.set)
     params = vehicle_parameters(args.vehicle, overrides, alpha=args.alpha)
     if args.locked and not params.vehicle_type.startswith("model"):
@@ -140,19 +149,13 @@ def cmd_presets(args):
 # ------------------------------------------------------------------ curving
 
 def cmd_curving(args):
-    from bogie.analysis.curving import (
-        necessary_conicity,
-        perfect_steering_report,
-        steady_curving,
-    )
-
     model = _build(args)
     results = [steady_curving(model, R, lam, args.cant_deficiency) for R in args.radius for lam in args.conicity]
     clearance = args.flange_clearance_mm * 1e-3
     lam_n = {R: necessary_conicity(model, R, args.cant_deficiency, clearance) for R in args.radius}
     ps = perfect_steering_report(model)
     if args.plot:
-        from bogie.analysis.plots import plot_curving
+        from bogie.analysis.plots import plot_curving  # matplotlib: loaded only for --plot
 
         plot_curving([r for r in results if r.radius == args.radius[0]], args.plot,
                      f"{args.vehicle}: steady curving, R = {args.radius[0]:g} m, phi_d = {args.cant_deficiency:g}")
@@ -169,14 +172,14 @@ def cmd_curving(args):
     print(f"degeneracy P of E = {ps['nullity']}, perfect steering condition F_E = 0: "
           f"{'satisfied' if ps['perfect_steering'] else 'not satisfied'}")
     for r in results:
-        print(f"\nR = {r.radius:g} m, conicity {r.conicity:g}  (pure rolling line {r.pure_rolling_mm:.3f} mm"
+        print(f"\nR = {r.radius:g} m, conicity {r.conicity:g}  (pure rolling line {r.pure_rolling / MM:.3f} mm"
               f"{', FLANGE CONTACT' if r.flange_contact else ''})")
         print("  wheelset   lateral [mm]   attack [mrad]   resultant creepage [-]")
         for i in range(4):
-            print(f"  {i + 1:8d}   {r.lateral_displacement_mm[i]:12.4f}   {r.attack_angle_mrad[i]:13.5f}   "
+            print(f"  {i + 1:8d}   {r.lateral_displacement[i] / MM:12.4f}   {r.attack_angle[i] / MRAD:13.5f}   "
                   f"{r.resultant_creepage[i]:.3e}")
-        for name, ang, jb in zip(r.lever_names, r.lever_angles_mrad, r.joint_b_displacement_mm):
-            print(f"  lever {name:14s} angle {ang:9.4f} mrad, joint B shift {jb:8.3f} mm")
+        for name, ang, jb in zip(r.lever_names, r.lever_angles, r.joint_b_displacement):
+            print(f"  lever {name:14s} angle {ang / MRAD:9.4f} mrad, joint B shift {jb / MM:8.3f} mm")
     for R, v in lam_n.items():
         txt = "none up to 2.0 (flange contact)" if v is None else f"{v:.4f}"
         print(f"\nnecessary conicity for {args.flange_clearance_mm:g} mm flange clearance on R = {R:g} m: {txt}")
@@ -185,14 +188,12 @@ def cmd_curving(args):
 # ------------------------------------------------------------------ transition
 
 def cmd_transition(args):
-    from bogie.analysis.transition import kinematic_transition, thesis_transition_route
-
     model = _build(args)
     route = thesis_transition_route(args.length, args.y_l, lead_in=args.lead_in, curve_length=args.curve_length)
     results = [kinematic_transition(model, lam, route, step=args.step, cant_deficiency=args.cant_deficiency)
                for lam in args.conicity]
     if args.plot:
-        from bogie.analysis.plots import plot_transition
+        from bogie.analysis.plots import plot_transition  # matplotlib: loaded only for --plot
 
         plot_transition(results, args.plot, f"{args.vehicle}: kinematic state on the cubic parabola "
                                             f"(L = {args.length:g} m, y_L = {args.y_l:g} m)")
@@ -208,51 +209,57 @@ def cmd_transition(args):
         print("  distance   " + "  ".join(f"y_w{i} [mm]" for i in range(1, 5)) + "  "
               + "  ".join(f"psi_w{i} [mrad]" for i in range(1, 5)))
         for j in range(0, len(r.distance), every):
-            ys = "  ".join(f"{v:9.3f}" for v in r.lateral_displacement[j] * 1e3)
-            ps = "  ".join(f"{v:13.4f}" for v in r.attack_angle[j] * 1e3)
+            ys = "  ".join(f"{v:9.3f}" for v in r.lateral_displacement[j] / MM)
+            ps = "  ".join(f"{v:13.4f}" for v in r.attack_angle[j] / MRAD)
             print(f"  {r.distance[j]:8.1f}   {ys}  {ps}")
-        print(f"  max |y| = {np.abs(r.lateral_displacement).max() * 1e3:.3f} mm, "
-              f"max |attack| = {np.abs(r.attack_angle).max() * 1e3:.4f} mrad")
+        print(f"  max |y| = {np.abs(r.lateral_displacement).max() / MM:.3f} mm, "
+              f"max |attack| = {np.abs(r.attack_angle).max() / MRAD:.4f} mrad")
 
 
 # ------------------------------------------------------------------ stability
 
-def _parse_axis(spec, what):
+def _map_axis(spec, what, spacing):
+    """One --map axis NAME START STOP N, through the one axis parser of the studies.
+
+    ``spacing`` is the CLI's --map-spacing: ``linear``, ``log``, or ``auto`` (the default: log for an
+    axis whose ends are both > 0 and more than 50x apart, linear otherwise), decided here and passed
+    to the parser as an explicit ``log``.
+    """
     name, start, stop, n = spec
     try:
         start, stop, n = float(start), float(stop), int(n)
     except ValueError:
         raise ParameterError(f"--map {what} axis {spec!r}: START and STOP must be numbers and N an integer") from None
     if name not in PARAMETER_SPECS and name not in DERIVED_PARAMETERS and name != "conicity":
-        from vehicle_fmu.parameters import _unknown_parameter_message
-
-        raise ParameterError(f"--map {what} axis: {_unknown_parameter_message(name)}")
+        raise ParameterError(f"--map {what} axis: {unknown_parameter_message(name)}")
     if n < 2:
         raise ParameterError(f"--map {what} axis {name}: N must be >= 2, got {n}")
     if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
         raise ParameterError(f"--map {what} axis {name}: START and STOP must be finite and different")
-    if start > 0 and stop > 0 and max(start, stop) / min(start, stop) > 50:
-        return name, np.geomspace(start, stop, n)
-    return name, np.linspace(start, stop, n)
+    log = spacing == "log" or (spacing == "auto" and start > 0 and stop > 0
+                               and max(start, stop) / min(start, stop) > 50)
+    problems = []
+    values, _ = parse_axis(name, {"start": start, "stop": stop, "num": n, "log": log}, problems)
+    if problems:
+        raise ParameterError([f"--map {what} {p}" for p in problems])
+    return name, np.array(values)
 
 
 def cmd_stability(args):
-    from bogie.analysis.stability import (
-        critical_speed,
-        critical_speed_map,
-        minimum_conicities,
-        root_locus,
-    )
-
     model = _build(args)
-    kw = dict(vmax_kmh=args.vmax_kmh, scan_step_kmh=args.scan_step_kmh, tolerance_kmh=args.tolerance_kmh)
+    kw = dict(vmax=args.vmax_kmh * KMH, scan_step=args.scan_step_kmh * KMH, tolerance=args.tolerance_kmh * KMH)
     if args.map:
-        xname, xs = _parse_axis(args.map[:4], "first")
-        yname, ys = _parse_axis(args.map[4:], "second")
-        cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
-                                  joint_b=model.joint_b, workers=args.workers, **kw)
+        xname, xs = _map_axis(args.map[:4], "first", args.map_spacing)
+        yname, ys = _map_axis(args.map[4:], "second", args.map_spacing)
+        if args.workers > 1:
+            with process_pool(args.workers) as pool:
+                cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
+                                          joint_b=model.joint_b, executor=pool, **kw)
+        else:
+            cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
+                                      joint_b=model.joint_b, **kw)
         if args.plot:
-            from bogie.analysis.plots import plot_map
+            from bogie.analysis.plots import plot_map  # matplotlib: loaded only for --plot
 
             plot_map(cmap, args.plot, f"{args.vehicle} ({_describe(model)}): critical speed [km/h]")
         if args.json:
@@ -261,55 +268,53 @@ def cmd_stability(args):
         print(f"critical speed [km/h] of {args.vehicle} ({_describe(model)}); rows {yname}, columns {xname}"
               + ("" if "conicity" in (xname, yname) else f", conicity {args.conicity[0]:g}") + "; '-' = stable")
         print(f"{yname:>12s} | " + " ".join(f"{x:9.3g}" for x in xs))
-        for y, row in zip(ys, cmap.critical_speed_kmh):
-            print(f"{y:12.4g} | " + " ".join("        -" if np.isnan(v) else f"{v:9.1f}" for v in row))
+        for y, row in zip(ys, cmap.critical_speed):
+            print(f"{y:12.4g} | " + " ".join("        -" if np.isnan(v) else f"{to_kmh_rounded(v):9.1f}" for v in row))
         return
     results = [critical_speed(model, lam, **kw) for lam in args.conicity]
     mins = minimum_conicities(model.params) if model.joint_b == "free" else {}
     locus = None
     if args.root_locus or args.plot:
-        speeds = np.linspace(args.vmax_kmh / 200, args.vmax_kmh, 200)
+        speeds = np.linspace(args.vmax_kmh / 200, args.vmax_kmh, 200) * KMH
         locus = root_locus(model, args.conicity[0], speeds)
         locus["conicity"] = args.conicity[0]
     if args.plot:
-        from bogie.analysis.plots import plot_stability
+        from bogie.analysis.plots import plot_stability  # matplotlib: loaded only for --plot
 
         plot_stability(results, locus, args.plot, f"{args.vehicle} ({_describe(model)})")
     if args.json:
         out = {"vehicle": args.vehicle, "form": _describe(model), "vmax_kmh": args.vmax_kmh,
                "results": [r.to_dict() for r in results], "minimum_conicities": mins}
         if args.root_locus:
-            out["root_locus"] = {"conicity": locus["conicity"], "speeds_kmh": locus["speeds_kmh"],
+            out["root_locus"] = {"conicity": locus["conicity"], "speeds_kmh": locus["speeds"] / KMH,
                                  "real": locus["real"], "frequency_hz": locus["frequency_hz"]}
         _emit_json(out)
         return
     print(f"critical speed of {args.vehicle} ({_describe(model)}), scan to {args.vmax_kmh:g} km/h")
     print("  conicity   critical speed [km/h]   instability            mode")
     for r in results:
-        v = "stable" if r.critical_speed_kmh is None else f"{r.critical_speed_kmh:.1f}"
+        v = "stable" if r.critical_speed is None else f"{to_kmh_rounded(r.critical_speed):.1f}"
         where = "both bogies" if (r.mode and r.mode.bogie == "both") else f"the {r.mode.bogie if r.mode else ''} bogie"
         mode = "" if r.mode is None else (f"{r.mode.nature}, critical mode in {where}"
-                                          + (f", {r.mode.frequency_hz:.2f} Hz" if r.critical_speed_kmh else ""))
+                                          + (f", {r.mode.frequency_hz:.2f} Hz" if r.critical_speed else ""))
         print(f"  {r.conicity:8.4f}   {v:>21s}   {str(r.instability or '-'):21s}  {mode}")
     if mins:
         print(f"analytic minimum conicities: xi = {mins['xi']:.4f} ({mins['xi_equation']}), "
               f"zeta_bar = {mins['zeta_bar']:.4f} ({mins['zeta_bar_equation']})")
     if args.root_locus:
         print(f"\nroot locus at conicity {locus['conicity']:g}: largest real part [1/s] versus speed")
-        for v, re in zip(locus["speeds_kmh"][::20], locus["real"][::20]):
+        for v, re in zip(locus["speeds"][::20] / KMH, locus["real"][::20]):
             print(f"  {v:7.1f} km/h  {re.max():+.4f}")
 
 
 # ------------------------------------------------------------------ ride
 
 def cmd_ride(args):
-    from bogie.analysis.ride import ride_response
-
     model = _build(args)
-    results = [ride_response(model, v, lam, track=args.track, f_min=args.f_min, f_max=args.f_max, n_freq=args.n_freq)
+    results = [ride_response(model, v * KMH, lam, track=args.track, f_min=args.f_min, f_max=args.f_max, n_freq=args.n_freq)
                for v in args.speed_kmh for lam in args.conicity]
     if args.plot:
-        from bogie.analysis.plots import plot_ride
+        from bogie.analysis.plots import plot_ride  # matplotlib: loaded only for --plot
 
         plot_ride(results[:1], args.plot, f"{args.vehicle} ({_describe(model)}), track {args.track}")
     if args.json:
@@ -323,7 +328,7 @@ def cmd_ride(args):
     print(f"ride: {args.vehicle} ({_describe(model)}), track PSD {args.track}, {args.f_min:g}-{args.f_max:g} Hz")
     for r in results:
         d = r.to_dict()
-        print(f"\nspeed {r.speed_kmh:g} km/h, conicity {r.conicity:g}")
+        print(f"\nspeed {d['speed_kmh']:g} km/h, conicity {r.conicity:g}")
         print("  point   weighted rms [mg] (1/3 octave, Eq. 5-7)   (continuous Wd)")
         for k in "ABCDE":
             print(f"  {k:5s}   {d['weighted_rms_mg'][k]:12.3f}                        "
@@ -402,7 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root-locus", action="store_true", help="also output eigenvalues versus speed (first conicity)")
     p.add_argument("--map", nargs=8, metavar=("X", "X0", "X1", "NX", "Y", "Y0", "Y1", "NY"),
                    help="critical-speed map over two parameters, e.g. --map ke1 1e6 1e9 50 ke2 1e6 1e9 50 "
-                        "(log-spaced when the range spans > 50x)")
+                        "(spacing: --map-spacing)")
+    p.add_argument("--map-spacing", choices=("auto", "linear", "log"), default="auto",
+                   help="spacing of the --map axes: linear, log, or auto (default: log for an axis whose ends "
+                        "are > 0 and more than 50x apart, else linear)")
     p.add_argument("--workers", type=int, default=2, help="processes for --map (default 2)")
     _output_options(p)
     p.set_defaults(func=cmd_stability)
@@ -424,8 +432,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-freq", type=int, default=2000, help="frequency points (default 2000)")
     _output_options(p)
     p.set_defaults(func=cmd_ride)
-
-    from bogie.cli import cosim, sweep
 
     cosim.add_commands(sub)
     sweep.add_commands(sub)

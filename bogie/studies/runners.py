@@ -19,6 +19,7 @@ from bogie.analysis.stability import critical_speed
 from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario
 from bogie.studies.cases import resolved_inputs
 from bogie.studies.schema import CHOICES, vehicle_names
+from bogie.units import KMH, MG, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import CoSimulationError, StudyError
 from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import PARAMETER_SPECS, vehicle_parameters
@@ -39,9 +40,10 @@ def _model(preset, joint_b, veh):
 def _run_critical_speed(spec, inputs, opts, bundle):
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
-    r = critical_speed(model, float(inp["conicity"]), vmax_kmh=opts["vmax_kmh"], scan_step_kmh=opts["scan_step_kmh"],
-                       tolerance_kmh=opts["tolerance_kmh"], classify=bool(opts["classify"]))
-    out = {"critical_speed_kmh": r.critical_speed_kmh, "stable": r.critical_speed_kmh is None}
+    # the study's options and figures are in km/h (the report edge); the analysis is in m/s
+    r = critical_speed(model, float(inp["conicity"]), vmax=opts["vmax_kmh"] * KMH, scan_step=opts["scan_step_kmh"] * KMH,
+                       tolerance=opts["tolerance_kmh"] * KMH, classify=bool(opts["classify"]))
+    out = {"critical_speed_kmh": to_kmh_rounded(r.critical_speed), "stable": r.critical_speed is None}
     if opts["classify"]:
         m = r.mode
         out.update(instability=r.instability, mode_nature=m.nature if m else None,
@@ -52,11 +54,11 @@ def _run_critical_speed(spec, inputs, opts, bundle):
 def _run_ride(spec, inputs, opts, bundle):
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
-    r = ride_response(model, float(inp["speed_kmh"]), float(inp["conicity"]), track=opts["track"],
+    r = ride_response(model, float(inp["speed_kmh"]) * KMH, float(inp["conicity"]), track=opts["track"],
                       f_min=opts["f_min"], f_max=opts["f_max"], n_freq=int(opts["n_freq"]))
-    out = {f"weighted_rms_{p}_mg": float(r.weighted_rms_mg[p]) for p in POINTS}
+    out = {f"weighted_rms_{p}_mg": float(r.weighted_rms[p] / MG) for p in POINTS}
     out["max_weighted_rms_mg"] = max(out.values())
-    out.update({f"stroke_rms_{s}_mm": float(r.stroke_rms_mm[s]) for s in STROKES})
+    out.update({f"stroke_rms_{s}_mm": float(r.stroke_rms[s] / MM) for s in STROKES})
     return out
 
 
@@ -64,7 +66,7 @@ def _run_curving(spec, inputs, opts, bundle):
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
     r = steady_curving(model, float(inp["radius"]), float(inp["conicity"]), float(inp["cant_deficiency"]))
-    y, psi = r.lateral_displacement_mm, r.attack_angle_mrad
+    y, psi = r.lateral_displacement / MM, r.attack_angle / MRAD
     out = {f"lateral_displacement_w{i + 1}_mm": float(y[i]) for i in range(4)}
     out.update({f"attack_angle_w{i + 1}_mrad": float(psi[i]) for i in range(4)})
     out.update(max_abs_lateral_displacement_mm=float(max(abs(y))), max_abs_attack_angle_mrad=float(max(abs(psi))),
@@ -122,7 +124,7 @@ def _run_cosim(spec, inputs, opts, bundle):
         fmu_dir = Path(spec["fmu_dir"])
         if ctrl not in CONTROLLER_FMUS:
             ctrl = spec["controller_paths"].get(ctrl, ctrl)
-    system = default_scenario(fmu_dir, speed=float(inp["speed_kmh"]) / 3.6, conicity=float(inp["conicity"]),
+    system = default_scenario(fmu_dir, speed=float(inp["speed_kmh"]) * KMH, conicity=float(inp["conicity"]),
                               seed=int(inp["seed"]), controller=ctrl, preset=preset, overrides=overrides,
                               stop_time=opts["stop_time"], start_distance=opts["start_distance"],
                               step_size=opts["step_size"], route=opts["route"],

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bogie.units import KMH, MG
 from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import effective_stiffnesses, vehicle_parameters
 from vehicle_fmu.topology import DOF_INDEX
@@ -73,10 +74,10 @@ def validation_rows() -> list:
                         notes[0]))
         rows.append(Row(f"F_E M_psi_TL, {label}", "Table 3.8", thesis[1], res.F_E[I["psi_TL"]] / 1e3, 5e-4, "kN*m",
                         notes[1]))
-    ride = ride_response(build_vehicle(vehicle_parameters("model-1-set-2", {"c_spsi": 1e6})), 200.0, 0.1)
+    ride = ride_response(build_vehicle(vehicle_parameters("model-1-set-2", {"c_spsi": 1e6})), 200.0 * KMH, 0.1)
     for point, val in zip("ABCDE", (8.85, 7.58, 5.97, 9.02, 10.47)):
         rows.append(Row(f"Model I weighted rms at {point}, 200 km/h, lambda = 0.1", "Sec. 5.3.1", val,
-                        ride.weighted_rms_mg[point], 0.005, "mg", "open question, see README"))
+                        ride.weighted_rms[point] / MG, 0.005, "mg", "open question, see README"))
     return rows
 
 
