@@ -9,6 +9,13 @@ import numpy as np
 import pytest
 
 from bogie.units import KMH, MRAD
+from bogie.verification.validation import (
+    THESIS_KE,
+    THESIS_LINKAGE_YAW,
+    THESIS_MINIMUM_CONICITIES,
+    THESIS_TABLE_3_8,
+    half_unit,
+)
 from bogie_core.errors import ModelError, ParameterError, UnknownNameError
 from vehicle_fmu.assembly import (
     LinearRailSystem,
@@ -38,18 +45,19 @@ def model(preset, joint_b="free", **overrides):
 # ---------------------------------------------------------------- effective stiffnesses
 
 def test_effective_stiffness_set2():
-    # shared/thesis/README.md and Li, thesis, Sec. 7.3: ke = 3.37553e7 (Model I), ke1 = 0.94563e7 (Model II);
-    # printed to 6 significant figures -> 1e-5 relative.
-    assert effective_stiffnesses(vehicle_parameters("model-1-set-2"))["ke1"] == pytest.approx(3.37553e7, rel=1e-5)
-    assert effective_stiffnesses(vehicle_parameters("model-1-set-2"))["ke2"] == pytest.approx(3.37553e7, rel=1e-5)
-    assert effective_stiffnesses(vehicle_parameters("model-2-set-2"))["ke1"] == pytest.approx(0.94563e7, rel=1e-5)
+    # shared/thesis/README.md and Li, thesis, Sec. 7.3: ke = 3.37553e7 (Model I), ke1 = 0.94563e7 (Model II)
+    # (THESIS_KE); printed to 6 significant figures -> 1e-5 relative.
+    ke_1, ke_2 = float(THESIS_KE["model-1-set-2"]), float(THESIS_KE["model-2-set-2"])
+    assert effective_stiffnesses(vehicle_parameters("model-1-set-2"))["ke1"] == pytest.approx(ke_1, rel=1e-5)
+    assert effective_stiffnesses(vehicle_parameters("model-1-set-2"))["ke2"] == pytest.approx(ke_1, rel=1e-5)
+    assert effective_stiffnesses(vehicle_parameters("model-2-set-2"))["ke1"] == pytest.approx(ke_2, rel=1e-5)
 
 
 @pytest.mark.parametrize("preset, expected", [
     # Li, thesis, Sec. 5.3.3 via shared/thesis/README.md: linkage yaw stiffness on wheelset / bogie frame /
-    # carbody [MN*m], printed to 0.01 MN*m -> tolerance 0.006 MN*m.
-    ("model-1-set-2", (30.15, 61.52, 2.46)),
-    ("model-2-set-2", (32.57, 113.75, 0.69)),
+    # carbody [MN*m] (THESIS_LINKAGE_YAW), printed to 0.01 MN*m -> tolerance 0.006 MN*m (30.1443 and 113.745
+    # are a few thousandths past half a unit: see the validation table).
+    (preset, tuple(map(float, values))) for preset, values in THESIS_LINKAGE_YAW.items()
 ])
 def test_linkage_yaw_stiffnesses(preset, expected):
     E = model(preset).group_elastic_matrix("linkage")
@@ -284,10 +292,10 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
 
 @pytest.mark.parametrize("preset, errors, expected_kNm", [
     # Li, thesis, Table 3.8 (R = 200 m): elastic yaw moments M_psi_w1..w4 caused by lever errors [kN*m],
-    # printed to 5 significant figures -> 2e-4 relative.
-    ("model-1-set-2", {"e_l1": -0.1, "e_l3": -0.1}, (19.2213, -16.4374, 16.4374, -19.2213)),
-    ("model-2-set-2", {"e_l1": 0.1}, (-4.7843, 4.7843, -4.7843, 4.7843)),
-    ("model-2-set-2", {"e_l1": -0.1}, (4.2398, -4.2398, 4.2398, -4.2398)),
+    # printed to 5 significant figures -> 2e-4 relative (THESIS_TABLE_3_8; the +10 % Model I case does not
+    # agree, see the validation table).
+    (preset, errors, tuple(map(float, wheelsets))) for preset, errors, label, wheelsets, _ in THESIS_TABLE_3_8
+    if label != "Model I, l1 = 1.155, l3 = 0.99"
 ])
 def test_table_3_8_elastic_forces(preset, errors, expected_kNm):
     from bogie.analysis.curving import steady_curving
@@ -311,11 +319,12 @@ def test_necessary_conicity_appendix_a():
 # ---------------------------------------------------------------- stability
 
 @pytest.mark.parametrize("preset, xi, zeta, tol", [
-    # Li, thesis, Sec. 4.4.2: Model I Set 1 / 2 xi = 0.0167 / 0.092, zeta_bar = 0.0073 / 0.043 (Eq. 4-15, 4-20);
-    # Model II xi = 0.0053 / 0.0288 (Eq. 4-24b). Tolerance: one unit of the last printed digit (we get
-    # zeta_bar = 0.00725 for Set 1, which the thesis printed as 0.0073).
-    ("model-1-set-1", 0.0167, 0.0073, 1e-4), ("model-1-set-2", 0.092, 0.043, 1e-3),
-    ("model-2-set-1", 0.0053, None, 1e-4), ("model-2-set-2", 0.0288, None, 1e-4),
+    # Li, thesis, Sec. 4.4.2 (THESIS_MINIMUM_CONICITIES): Model I Set 1 / 2 xi = 0.0167 / 0.092, zeta_bar =
+    # 0.0073 / 0.043 (Eq. 4-15, 4-20); Model II xi = 0.0053 / 0.0288 (Eq. 4-24b; its zeta_bar of Eq. 4-27 does
+    # not agree). Tolerance: one unit of the last printed digit (we get zeta_bar = 0.00725 for Set 1, which
+    # the thesis printed as 0.0073).
+    (preset, float(xi), float(zeta) if preset.startswith("model-1") else None, 2 * half_unit(xi))
+    for preset, (xi, zeta) in THESIS_MINIMUM_CONICITIES.items()
 ])
 def test_minimum_conicities(preset, xi, zeta, tol):
     from bogie.analysis.stability import minimum_conicities

@@ -42,7 +42,6 @@ W_d (ISO 2631-1:1997, Annex A; Li, thesis, Table 5.1)
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal as _signal
 
 from bogie_core.errors import ParameterError
 
@@ -671,7 +670,7 @@ def continuous_wd_filter_sos(fs, *, include_lowpass=True):
 
     sos = np.zeros((len(sections), 6))
     for i, (b, a) in enumerate(sections):
-        bz, az = _signal.bilinear(b, a, fs=fs)
+        bz, az = _scipy_signal().bilinear(b, a, fs=fs)
         bz = np.concatenate((np.zeros(3 - bz.size), bz))
         az = np.concatenate((np.zeros(3 - az.size), az))
         sos[i, :3] = bz / az[0]
@@ -711,4 +710,12 @@ def apply_wd(signal, fs, *, axis=-1, include_lowpass=True):
     if not np.isfinite(x).all():
         raise ParameterError("signal must be finite (contains NaN or inf)")
     sos = continuous_wd_filter_sos(fs, include_lowpass=include_lowpass)
-    return _signal.sosfilt(sos, x, axis=axis)
+    return _scipy_signal().sosfilt(sos, x, axis=axis)
+
+
+def _scipy_signal():
+    # scipy.signal takes about a second to import and only the time-domain W_d filter needs it: the
+    # frequency-domain analyses (and every sweep worker process) start without it
+    from scipy import signal
+
+    return signal
