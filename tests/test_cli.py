@@ -85,3 +85,36 @@ def test_malformed_ssp_is_refused(capsys, tmp_path):
     bad.write_bytes(b"this is not a zip archive")
     code, _, err = run_cli(capsys, "run", str(bad))
     assert code == 2 and "bad.ssp" in err
+
+
+# ------------------------------------------------------------------ derived parameters and --map axes (issue 7)
+
+@pytest.mark.parametrize("name, value", [("ke1", 5e7), ("ke", 5e7), ("alpha", 30.0), ("k_ppsi_locked", 48.6e6)])
+def test_set_accepts_every_derived_parameter_like_the_sweep(capsys, tmp_path, name, value):
+    # issue 7: `--set ke1=...` was refused although `presets --show` lists ke1; --set, --map and bogie sweep
+    # accept the same names (vehicle_fmu.parameters.DERIVED_PARAMETERS) and give the same vehicle
+    code, out, err = run_cli(capsys, "stability", "--vehicle", "model-1-set-2", "--set", f"{name}={value}",
+                             "--conicity", "0.1", "--vmax-kmh", "400", "--json")
+    assert code == 0, err
+    cli_speed = json.loads(out)["results"][0]["critical_speed_kmh"]
+    from bogie.studies import read_results, run_study, study_from_dict
+
+    study = study_from_dict({"name": "one", "analysis": "critical-speed", "set": {"conicity": 0.1},
+                             "axes": {name: [value]}, "options": {"vmax_kmh": 400}})
+    res = run_study(study, tmp_path / "o", executor="serial", progress=False, plots=False)
+    assert read_results(res.csv_path, study)[0]["critical_speed_kmh"] == cli_speed  # the same code path: equal
+
+
+def test_map_accepts_a_derived_parameter_and_an_explicit_spacing(capsys):
+    code, out, err = run_cli(capsys, "stability", "--vehicle", "model-1-set-2", "--conicity", "0.1", "--map", "ke",
+                             "1e6", "1e9", "3", "k_py", "1e6", "201e6", "3", "--map-spacing", "linear",
+                             "--vmax-kmh", "300", "--scan-step-kmh", "50", "--tolerance-kmh", "5", "--workers", "1",
+                             "--json")
+    assert code == 0, err
+    m = json.loads(out)["map"]
+    # linear as asked, though the ranges span more than 50x (the old parser switched to log by itself)
+    assert m["x"] == pytest.approx([1e6, 500.5e6, 1e9]) and m["y"] == pytest.approx([1e6, 101e6, 201e6])
+    code, out, _ = run_cli(capsys, "stability", "--vehicle", "model-1-set-2", "--conicity", "0.1", "--map", "ke",
+                           "1e6", "1e9", "3", "k_py", "1e6", "201e6", "3", "--vmax-kmh", "300", "--scan-step-kmh",
+                           "50", "--tolerance-kmh", "5", "--workers", "1", "--json")
+    assert json.loads(out)["map"]["x"] == pytest.approx([1e6, 3.16227766e7, 1e9])  # auto: log above a 50x span

@@ -380,3 +380,16 @@ def test_stability_bad_input():
 
     with pytest.raises(ParameterError, match="speed must be > 0"):
         state_matrix(model("model-1-set-2"), -1.0, 0.1)
+
+
+def test_overrides_string_parsed_once_with_derived_parameters():
+    # issue 7: the vehicle FMU's overrides string (NAME=VALUE;...) is parsed by one function, which takes the
+    # derived parameters too; with_values applies them (Eq. 3-1: ke1 = ke2 = ke for Model I Set 2)
+    from vehicle_fmu.parameters import parse_overrides
+
+    assert parse_overrides("k_py=5e6; ;ke=4e7") == {"k_py": 5e6, "ke": 4e7}
+    p = vehicle_parameters("model-1-set-2", parse_overrides("ke=4e7"))
+    assert effective_stiffnesses(p)["ke1"] == pytest.approx(4e7, rel=1e-12)
+    assert effective_stiffnesses(p)["ke2"] == pytest.approx(4e7, rel=1e-12)
+    with pytest.raises(ParameterError, match="ke sets ke1 = ke2"):
+        vehicle_parameters("model-1-set-2", {"ke": 4e7, "ke1": 3e7})

@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from track_fmu.track_model import TrackModel
-from vehicle_fmu.parameters import parse_override, vehicle_parameters
+from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 from vehicle_fmu.time_domain import FREE, LOCKED, TrackInputs, VehicleSimulator
 
 _BODIES = ("w1", "w2", "w3", "w4", "TL", "TR")
@@ -73,8 +73,7 @@ def simulate_monolithic(preset: str, overrides: str, speed: float, conicity: flo
     forcing_step : float
         Grid of the track forcing, interpolated by a cubic spline [s].
     """
-    overrides_d = dict(parse_override(item) for item in overrides.split(";") if item.strip())
-    params = vehicle_parameters(preset, overrides_d)
+    params = vehicle_parameters(preset, parse_overrides(overrides))
     times = np.asarray(times, dtype=float)
     t_end = float(times[-1])
     track = TrackModel({**track_parameters, "speed": speed}, start_time=0.0, stop_time=t_end)
