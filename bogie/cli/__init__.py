@@ -438,20 +438,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _is_project_error(exc) -> bool:
-    """True for the deliberate bad-input errors of this project's packages (not for internal bugs)."""
-    module = type(exc).__module__.split(".")[0]
-    return isinstance(exc, BogieError) or module in ("vehicle_fmu", "track_fmu", "controller_fmu", "bogie")
-
-
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except (BogieError, ValueError, LookupError) as exc:
-        if not _is_project_error(exc):
-            raise
+    except BogieError as exc:  # the deliberate bad-input errors (bogie_core.errors); anything else is a bug
         problems = getattr(exc, "problems", None)
         msg = "; ".join(problems) if problems else (str(exc) or type(exc).__name__)
         msg = " ".join(part.strip() for part in msg.splitlines() if part.strip())  # one line

@@ -35,7 +35,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-from bogie_core.errors import DependencyError
+from bogie_core.errors import DependencyError, ParameterError
 
 __all__ = ["DependencyError", "ensure_ecos_runnable", "run_ssp_in_ecos", "LIBTBB", "APT_PACKAGE"]
 
@@ -100,7 +100,7 @@ def _check_args(step_size, n_steps, outputs):
     if bad:
         problems.append(f"outputs must be 'instance::variable' identifiers, got {bad}")
     if problems:
-        raise ValueError("; ".join(problems))
+        raise ParameterError(problems)
 
 
 def _default_start_time(ssp_path) -> float:
@@ -149,7 +149,7 @@ def run_ssp_in_ecos(ssp_path, step_size: float, n_steps: int, outputs: list, *, 
     ------
     DependencyError
         See :func:`ensure_ecos_runnable`.
-    ValueError
+    ParameterError
         Bad arguments (before Ecos is started).
     RuntimeError
         Ecos failed to load the SSP, to initialise, or to read a variable
