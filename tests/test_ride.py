@@ -6,7 +6,6 @@ analytic limits."""
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np

@@ -20,7 +20,7 @@ from bogie.analysis.transition import kinematic_transition, thesis_transition_ro
 from bogie.cli import cosim, sweep
 from bogie.studies.axes import parse_axis
 from bogie.studies.executors import process_pool
-from bogie.units import KMH, MG, MM, MRAD, to_kmh_rounded
+from bogie.units import KMH, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import BogieError, ParameterError
 from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import (
@@ -53,6 +53,11 @@ def _vehicle_options(p, default_preset="model-1-set-2"):
                    help="override a parameter in SI units, e.g. --set k_py=10e6, or a derived one ("
                         + ", ".join(DERIVED_PARAMETERS) + "), e.g. --set ke1=5e7 (repeatable; "
                         "`bogie presets --show PRESET` lists names and units)")
+
+
+def _conicity_option(p, default):
+    p.add_argument("--conicity", type=_positive("--conicity"), nargs="+", default=default, metavar="L",
+                   help=f"equivalent conicity(ies) [-] (default {' '.join(f'{c:g}' for c in default)})")
 
 
 def _output_options(p):
@@ -362,8 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="curve radius [m], + = left-hand (default 200)")
     p.add_argument("--cant-deficiency", type=_number("--cant-deficiency"), default=0.0, metavar="PHI",
                    help="cant deficiency phi_d [rad] (Sec. 3.4: -0.11 inboard, 0.053 outboard; default 0)")
-    p.add_argument("--conicity", type=_positive("--conicity"), nargs="+", default=[0.3], metavar="L",
-                   help="equivalent conicity(ies) [-] (default 0.3)")
+    _conicity_option(p, [0.3])
     p.add_argument("--flange-clearance-mm", type=_positive("--flange-clearance-mm"), default=5.0,
                    help="flange clearance for the necessary conicity [mm] (default 5)")
     _output_options(p)
@@ -374,8 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "kinematic state (v -> 0) through straight -> cubic parabola (Eq. 2-6..2-9) "
                                    "-> uniform curve at the parabola's end radius (Li, thesis, Sec. 3.5).")
     _vehicle_options(p)
-    p.add_argument("--conicity", type=_positive("--conicity"), nargs="+", default=[0.1, 0.3], metavar="L",
-                   help="equivalent conicity(ies) [-] (default 0.1 0.3)")
+    _conicity_option(p, [0.1, 0.3])
     p.add_argument("--length", type=_positive("--length"), default=100.0, help="transition length L [m] (default 100)")
     p.add_argument("--y-l", type=_positive("--y-l"), default=5.7, help="end offset y_L [m] (default 5.7, R ~ 305 m)")
     p.add_argument("--lead-in", type=_positive("--lead-in"), default=100.0, help="straight before it [m] (default 100)")
@@ -397,8 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "'results' holds conicity, critical_speed_kmh (null = stable to --vmax-kmh, "
                                    "0 = unstable from rest) and instability.")
     _vehicle_options(p)
-    p.add_argument("--conicity", type=_positive("--conicity"), nargs="+",
-                   default=[0.05, 0.1, 0.15, 0.2, 0.25, 0.3], metavar="L", help="conicity(ies) [-]")
+    _conicity_option(p, [0.05, 0.1, 0.15, 0.2, 0.25, 0.3])
     p.add_argument("--vmax-kmh", type=_positive("--vmax-kmh"), default=540.0, help="scan limit [km/h] (default 540)")
     p.add_argument("--scan-step-kmh", type=_positive("--scan-step-kmh"), default=10.0,
                    help="bracketing grid [km/h] (default 10)")
@@ -424,8 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     _vehicle_options(p)
     p.add_argument("--speed-kmh", type=_positive("--speed-kmh"), nargs="+", default=[200.0], metavar="V",
                    help="speed(s) [km/h] (default 200)")
-    p.add_argument("--conicity", type=_positive("--conicity"), nargs="+", default=[0.1], metavar="L",
-                   help="conicity(ies) [-] (default 0.1)")
+    _conicity_option(p, [0.1])
     p.add_argument("--track", default="thesis", help="track PSD: thesis (Table 2.3) or fra1..fra6 (default thesis)")
     p.add_argument("--f-min", type=_positive("--f-min"), default=0.1, help="lowest frequency [Hz] (default 0.1)")
     p.add_argument("--f-max", type=_positive("--f-max"), default=100.0, help="highest frequency [Hz] (default 100)")

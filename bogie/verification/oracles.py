@@ -26,6 +26,7 @@ from bogie.analysis import comfort
 from bogie.analysis.ride import (
     POINTS,
     STROKES,
+    RideResult,
     acceleration_rows,
     check_band,
     check_stable,
