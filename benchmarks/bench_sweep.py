@@ -26,10 +26,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from bogie.studies import run_study, study_from_dict  # noqa: E402  (after the checkout is on sys.path)
+
 
 def main(argv=None) -> int:
-    from bogie.studies import run_study, study_from_dict
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=50, help="grid points per axis (default 50)")
     ap.add_argument("--conicity", type=float, default=0.1)

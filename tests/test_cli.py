@@ -4,6 +4,7 @@ import json
 import pytest
 
 from bogie.cli import main
+from bogie.studies import read_results, run_study, study_from_dict
 
 
 def run_cli(capsys, *argv):
@@ -97,7 +98,6 @@ def test_set_accepts_every_derived_parameter_like_the_sweep(capsys, tmp_path, na
                              "--conicity", "0.1", "--vmax-kmh", "400", "--json")
     assert code == 0, err
     cli_speed = json.loads(out)["results"][0]["critical_speed_kmh"]
-    from bogie.studies import read_results, run_study, study_from_dict
 
     study = study_from_dict({"name": "one", "analysis": "critical-speed", "set": {"conicity": 0.1},
                              "axes": {name: [value]}, "options": {"vmax_kmh": 400}})

@@ -166,12 +166,12 @@ def test_settles_to_steady_curving(fmu_dir, tmp_path, controller, joint_b, zero_
     steady = steady_curving(model, R, 0.2, phi_d)
     y_end = np.array([d[f"vehicle.lateral_displacement_w{i}"][-1] for i in range(1, 5)]) * 1e3
     psi_end = np.array([d[f"vehicle.attack_angle_w{i}"][-1] for i in range(1, 5)]) * 1e3
-    peak = np.abs(steady.lateral_displacement_mm).max()
-    assert np.allclose(y_end, steady.lateral_displacement_mm, atol=0.01 * peak), (y_end, steady.lateral_displacement_mm)
+    peak = np.abs(steady.lateral_displacement * 1e3).max()
+    assert np.allclose(y_end, (steady.lateral_displacement * 1e3), atol=0.01 * peak), (y_end, (steady.lateral_displacement * 1e3))
     if zero_cant_deficiency:
         assert np.abs(psi_end).max() < 1e-3  # mrad: zero to the settling residue
     else:
-        assert np.allclose(psi_end, steady.attack_angle_mrad, atol=0.01 * np.abs(steady.attack_angle_mrad).max())
+        assert np.allclose(psi_end, (steady.attack_angle * 1e3), atol=0.01 * np.abs(steady.attack_angle * 1e3).max())
 
 
 # ------------------------------------------------------------------------------------ controllers

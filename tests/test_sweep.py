@@ -3,10 +3,19 @@ import csv
 import json
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the tomli backport
+    import tomli as tomllib
+
+from bogie.analysis.stability import critical_speed
+from bogie.cli import main
 from bogie.studies import (
     builtin_studies,
     expand_cases,
@@ -19,8 +28,9 @@ from bogie.studies import (
 )
 from bogie.studies import executors, runners
 from bogie.units import KMH, to_kmh_rounded
-from vehicle_fmu.parameters import vehicle_parameters
-from bogie_core.errors import StudyError  # noqa: E402
+from bogie_core.errors import StudyError
+from vehicle_fmu.assembly import build_vehicle
+from vehicle_fmu.parameters import effective_stiffnesses, vehicle_parameters
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -107,8 +117,6 @@ def test_names_checked_per_analysis():
 
 
 def test_study_file_refused_before_anything_runs(tmp_path, capsys):
-    from bogie.cli import main
-
     f = tmp_path / "bad.toml"
     f.write_text('analysis = "critical-speed"\npreset = "model-1-set-2"\n[axes]\nk_pyy = [1e6, 2e6]\nke1 = []\n'
                  'ke2 = { start = 1e6, stop = 0, num = 10, log = true }\n')
@@ -133,15 +141,12 @@ def test_builtin_studies_and_docs_example_are_valid():
         assert s.n_cases > 1 and s.name == name
     doc = (ROOT / "docs" / "sweeps.md").read_text()
     example = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
-    import tomllib
 
     assert validate_study(tomllib.loads(example)) == []
 
 
 def test_locked_form_yaw_stiffness_reproduces_table_7_5():
     # Li, thesis, Table 7.5: Model I ke = 3.37553e7 <-> alpha = 30, k_ppsi = 48.60 MN m (Eq. 7-2b)
-    from vehicle_fmu.parameters import effective_stiffnesses
-
     p = vehicle_parameters("model-1-set-2", {"alpha": 30.0, "k_ppsi_locked": 48.60e6})
     assert effective_stiffnesses(p)["ke1"] == pytest.approx(3.37553e7, rel=2e-4)
     assert p.b ** 2 * p.k_wo == pytest.approx(48.60e6) and p.k_wo / p.k_bo == pytest.approx(30.0)
@@ -184,9 +189,6 @@ def test_small_map_local_pool(small_local):
     assert 0.0 in [r["critical_speed_kmh"] for r in rows]  # ke1 = 1e9, ke2 = 1e6: unstable from rest
     assert csv_rows(res.csv_path)[0] == ["case_id", "ke1", "ke2", "critical_speed_kmh", "stable", "error"]
     # the same as one direct call
-    from bogie.analysis.stability import critical_speed
-    from vehicle_fmu.assembly import build_vehicle
-
     model = build_vehicle(vehicle_parameters("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
     direct = critical_speed(model, 0.1, vmax=400 * KMH, scan_step=40 * KMH, tolerance=5 * KMH, classify=False)
     assert rows[6]["critical_speed_kmh"] == to_kmh_rounded(direct.critical_speed)
@@ -278,8 +280,6 @@ def test_line_plot_of_a_1d_study(tmp_path):
 # ------------------------------------------------------------------------------------------- CLI
 
 def test_cli_help_documents_the_study_format(capsys):
-    from bogie.cli import main
-
     with pytest.raises(SystemExit) as e:
         main(["sweep", "--help"])
     assert e.value.code == 0
@@ -290,8 +290,6 @@ def test_cli_help_documents_the_study_format(capsys):
 
 
 def test_cli_runs_a_study_file(tmp_path, capsys):
-    from bogie.cli import main
-
     f = tmp_path / "s.toml"
     f.write_text('analysis = "critical-speed"\n[set]\nconicity = 0.2\n[axes]\nke1 = [1e7, 1e8]\n'
                  "[options]\nvmax_kmh = 400\nscan_step_kmh = 40\ntolerance_kmh = 5\n")
@@ -350,9 +348,6 @@ def test_upload_code_archive_is_importable_on_its_own(small_local, dask_cluster,
     # --upload-code: workers without the project get it as a zip (Client.upload_file). The zip alone must
     # import the analysis code (a separate interpreter, the zip first on sys.path), and a run with the
     # upload gives the same table as the local pool.
-    import subprocess
-    import sys
-
     archive = executors.code_archive()
     script = (f"import sys; sys.path.insert(0, {str(archive)!r}); import bogie.analysis.stability, vehicle_fmu.assembly, "
               "bogie.studies.run; print(bogie.studies.run.__file__)")

@@ -1,8 +1,11 @@
 """The README's validation table: each row's agreement with the thesis (half a unit of the printed digit),
 and our numbers of the rows that do not agree pinned as regression values."""
+from pathlib import Path
+
 import pytest
 
 from bogie.verification.validation import markdown_table, validation_rows
+from bogie_core.contracts import interface_table_markdown
 
 # Rows that do not reproduce the thesis to half a unit of its printed digit, each explained in the README's
 # validation section (a near miss of a few hundredths of a percent is reported as it comes out).
@@ -67,17 +70,11 @@ def test_markdown_table_has_a_line_per_row(rows):
 
 def test_readme_validation_table_is_current(rows):
     # the README's table is this module's output (regenerate with `python -m bogie.verification.validation`)
-    from pathlib import Path
-
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     assert markdown_table(rows) in readme
 
 
 def test_readme_interface_tables_are_current():
     # the README's interface tables are generated from bogie_core.contracts; regenerate with `python -m bogie_core`
-    from pathlib import Path
-
-    from bogie_core.contracts import interface_table_markdown
-
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     assert interface_table_markdown().strip() in readme

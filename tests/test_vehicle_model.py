@@ -8,7 +8,15 @@ import math
 import numpy as np
 import pytest
 
+from bogie.analysis.curving import (
+    necessary_conicity,
+    perfect_steering_report,
+    steady_curving,
+    unconstrained_attack_angle,
+)
+from bogie.analysis.stability import critical_speed, minimum_conicities
 from bogie.units import KMH, MRAD
+from bogie.verification.oracles import critical_speed_fixed_scan
 from bogie.verification.validation import (
     THESIS_KE,
     THESIS_LINKAGE_YAW,
@@ -29,9 +37,11 @@ from vehicle_fmu.parameters import (
     apply_alpha,
     effective_stiffnesses,
     parse_override,
+    parse_overrides,
     vehicle_parameters,
     with_values,
 )
+from vehicle_fmu.state_space import state_matrix
 from vehicle_fmu.topology import DOF_INDEX
 
 I = DOF_INDEX
@@ -192,8 +202,6 @@ def _wheelset_on_springs(ky, kpsi, params):
 def test_closed_form_critical_speed_of_wheelset_on_springs(lam):
     # shared/thesis/README.md: V_c^2 = 4 a0 r0 (I f22 + m f11 a0^2)(f11 a0^2 k_y + f22 k_psi) /
     # [4 lambda (I f22 + m f11 a0^2)^2 - a0 r0 (I k_y - m k_psi)^2]. Bisection to 0.001 km/h -> tolerance 0.002 km/h.
-    from bogie.analysis.stability import critical_speed
-
     p = vehicle_parameters("conventional")
     ky, kpsi = 5e6, 10e6
     sys_ = _wheelset_on_springs(ky, kpsi, p)
@@ -208,8 +216,6 @@ def test_closed_form_critical_speed_of_wheelset_on_springs(lam):
 def test_kinematic_frequency_of_free_wheelset(lam):
     # Li, thesis, Sec. 4.2 (Klingel): omega = v sqrt(lambda / (a0 r0)) for an unconstrained wheelset. Inertia
     # shifts it by O((v/V_ref)^2); at 1 m/s the shift is < 1e-4 -> tolerance 1e-3 relative.
-    from vehicle_fmu.state_space import state_matrix
-
     p = vehicle_parameters("conventional")
     v = 1.0
     w = np.linalg.eigvals(state_matrix(_wheelset_on_springs(0.0, 0.0, p), v, lam))
@@ -226,8 +232,6 @@ def test_perfect_steering_on_uniform_curves(preset, radius, lam):
     # Li, thesis, Sec. 2.5 and 3.2: with F_E = 0 and zero cant deficiency every wheelset is radial (zero attack
     # angle) on its pure rolling line y = -a0 r0 / (lambda R) (Eq. 2-16). Exact in the linear model: the attack
     # angles are rounding (< 1e-12 rad), y to 1e-9 relative.
-    from bogie.analysis.curving import steady_curving
-
     m = model(preset)
     res = steady_curving(m, radius, lam, 0.0)
     p = m.params
@@ -240,8 +244,6 @@ def test_perfect_steering_on_uniform_curves(preset, radius, lam):
 def test_no_perfect_steering_for_conventional_forms(preset, joint_b):
     # Li, thesis, Sec. 2.5: any bending stiffness (conventional vehicle, locked lever) gives attack angles.
     # Geometric errors (Sec. 3.3) do too: the last case adds a 10 % error to l1.
-    from bogie.analysis.curving import perfect_steering_report, steady_curving
-
     extra = {"e_l1": 0.1} if joint_b == "free" else {}
     m = model(preset, joint_b, **extra)
     res = steady_curving(m, 200.0, 0.3)
@@ -253,8 +255,6 @@ def test_no_perfect_steering_for_conventional_forms(preset, joint_b):
 def test_lateral_force_balance_under_cant_deficiency():
     # Newton: in the steady state the lateral creep forces 2 f22 psi_i of the wheelsets carry the whole vehicle's
     # cant-deficiency force W phi_d (Li, thesis, Eq. 2-13a, 2-14); exact -> 1e-9 relative.
-    from bogie.analysis.curving import steady_curving
-
     for preset in ("model-1-set-2", "model-2-set-2", "conventional"):
         for phi_d in (-0.11, 0.053):
             m = model(preset, g=10.0)
@@ -267,8 +267,6 @@ def test_lateral_force_balance_under_cant_deficiency():
 def test_unconstrained_wheelset_cant_deficiency_section_3_4():
     # Li, thesis, Sec. 3.4: psi = -6.875e-5 at phi_d = -0.11 and 3.313e-5 at 0.053, with g = 10 m/s^2
     # (shared/thesis/README.md); printed to 4 significant figures.
-    from bogie.analysis.curving import unconstrained_attack_angle
-
     p = vehicle_parameters("model-1-set-2", {"g": 10.0})
     assert unconstrained_attack_angle(p, -0.11) == pytest.approx(-6.875e-5, rel=1e-9)
     assert unconstrained_attack_angle(p, 0.053) == pytest.approx(3.313e-5, rel=2e-4)
@@ -278,8 +276,6 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
     # Li, thesis, Sec. 3.4: under cant deficiency the perfect-steering wheelsets' attack angles stay of the order
     # of the vehicle weight share W_total phi_d / (8 f22) while the conventional vehicle's are dominated by the
     # bending stiffness (~5 mrad on R = 200 m). Check: perfect steering within 3x the weight share.
-    from bogie.analysis.curving import steady_curving
-
     for preset in ("model-1-set-2", "model-2-set-2"):
         m = model(preset, g=10.0)
         p = m.params
@@ -298,8 +294,6 @@ def test_cant_deficiency_attack_angles_small_for_perfect_steering():
     if label != "Model I, l1 = 1.155, l3 = 0.99"
 ])
 def test_table_3_8_elastic_forces(preset, errors, expected_kNm):
-    from bogie.analysis.curving import steady_curving
-
     res = steady_curving(model(preset, **errors), 200.0, 0.3)
     got = res.F_E[[I["psi_w1"], I["psi_w2"], I["psi_w3"], I["psi_w4"]]] / 1e3
     assert np.allclose(got, expected_kNm, rtol=2e-4)
@@ -309,8 +303,6 @@ def test_table_3_8_elastic_forces(preset, errors, expected_kNm):
 def test_necessary_conicity_appendix_a():
     # Li, thesis, Appendix A Sec. 2.3: lambda >= 0.324 avoids flange contact for 5 mm clearance on R = 200 m
     # (Eq. 13: a0 r0 / (R y)); Brent to 1e-6 -> tolerance 1e-5.
-    from bogie.analysis.curving import necessary_conicity
-
     assert necessary_conicity(model("appendix-a"), 200.0) == pytest.approx(0.324, abs=1e-5)
     conv = necessary_conicity(model("conventional"), 2000.0)
     assert conv is not None and conv > 0.324 / 10  # stiff conventional wheelsets need more than the pure-rolling value
@@ -327,8 +319,6 @@ def test_necessary_conicity_appendix_a():
     for preset, (xi, zeta) in THESIS_MINIMUM_CONICITIES.items()
 ])
 def test_minimum_conicities(preset, xi, zeta, tol):
-    from bogie.analysis.stability import minimum_conicities
-
     got = minimum_conicities(vehicle_parameters(preset))
     assert got["xi"] == pytest.approx(xi, abs=tol)
     if zeta is not None:
@@ -339,8 +329,6 @@ def test_instability_classes_model_1_set_2():
     # Li, thesis, Sec. 4.3 and Fig. 4.4: Model I Set 2 is unstable from rest at very low conicity (low-speed
     # instability, lambda < ~0.035), unstable in one bogie only at low conicity (dynamic instability in low
     # conicity) and in both bogies at high conicity (conventional instability).
-    from bogie.analysis.stability import critical_speed
-
     m = model("model-1-set-2")
     low = critical_speed(m, 0.01)
     assert low.critical_speed == 0.0 and low.instability == "low-speed"
@@ -354,17 +342,12 @@ def test_instability_classes_model_1_set_2():
 
 def test_conventional_vehicle_both_bogies_and_stable_to_high_speed():
     # Li, thesis, Sec. 4.2: the symmetric conventional vehicle's bogies go unstable together.
-    from bogie.analysis.stability import critical_speed
-
     r = critical_speed(model("conventional"), 0.2)
     assert r.instability == "conventional" and r.mode.bogie == "both" and r.mode.nature == "oscillatory"
 
 
 def test_critical_speed_bracketing_matches_fine_scan():
     # The bracketing + bisection result must lie within one step of the naive 1 km/h scan (its resolution).
-    from bogie.analysis.stability import critical_speed
-    from bogie.verification.oracles import critical_speed_fixed_scan
-
     m = model("model-2-set-2")
     fast = critical_speed(m, 0.2, classify=False).critical_speed / KMH
     naive = critical_speed_fixed_scan(m, 0.2, step=1.0 * KMH) / KMH
@@ -372,11 +355,8 @@ def test_critical_speed_bracketing_matches_fine_scan():
 
 
 def test_stability_bad_input():
-    from bogie.analysis.stability import critical_speed
-
     with pytest.raises(ParameterError, match="conicity must be > 0"):
         critical_speed(model("model-1-set-2"), 0.0)
-    from vehicle_fmu.state_space import state_matrix
 
     with pytest.raises(ParameterError, match="speed must be > 0"):
         state_matrix(model("model-1-set-2"), -1.0, 0.1)
@@ -385,8 +365,6 @@ def test_stability_bad_input():
 def test_overrides_string_parsed_once_with_derived_parameters():
     # issue 7: the vehicle FMU's overrides string (NAME=VALUE;...) is parsed by one function, which takes the
     # derived parameters too; with_values applies them (Eq. 3-1: ke1 = ke2 = ke for Model I Set 2)
-    from vehicle_fmu.parameters import parse_overrides
-
     assert parse_overrides("k_py=5e6; ;ke=4e7") == {"k_py": 5e6, "ke": 4e7}
     p = vehicle_parameters("model-1-set-2", parse_overrides("ke=4e7"))
     assert effective_stiffnesses(p)["ke1"] == pytest.approx(4e7, rel=1e-12)
