@@ -67,7 +67,7 @@ def main(argv=None):
     base = vehicle_parameters("model-1-set-2")
     ke = np.geomspace(1e6, 1e9, n)
     def on_pool():
-        with process_pool(2) as pool:
+        with process_pool(2, spawn=False) as pool:  # as bogie stability --map does
             return critical_speed_map(base, "ke1", ke, "ke2", ke, conicity=0.1, executor=pool)
 
     t2, _ = best_of(on_pool, repeat=1)

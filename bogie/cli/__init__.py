@@ -257,7 +257,7 @@ def cmd_stability(args):
         xname, xs = _map_axis(args.map[:4], "first", args.map_spacing)
         yname, ys = _map_axis(args.map[4:], "second", args.map_spacing)
         if args.workers > 1:
-            with process_pool(args.workers) as pool:
+            with process_pool(args.workers, spawn=False) as pool:  # no FMU here: fork is safe and quicker
                 cmap = critical_speed_map(model.params, xname, xs, yname, ys, conicity=args.conicity[0],
                                           joint_b=model.joint_b, executor=pool, **kw)
         else:

@@ -37,9 +37,15 @@ from bogie_core.errors import StudyError
 EXECUTORS = ("local", "dask", "serial")
 
 
-def process_pool(workers: int) -> ProcessPoolExecutor:
-    """A process pool of ``workers`` spawned processes (the local executor of the sweep and of ``--map``)."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+def process_pool(workers: int, spawn: bool = True) -> ProcessPoolExecutor:
+    """A process pool of ``workers`` processes: the local executor of the sweep and of ``bogie stability --map``.
+
+    ``spawn`` (the sweep): fresh interpreters that inherit no threads and no FMU instances; otherwise the
+    platform's default start method (fork on Linux), which saves each worker the interpreter's start-up
+    where the parent holds no FMU (the analyses' maps).
+    """
+    context = multiprocessing.get_context("spawn") if spawn else None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context)
 
 
 class InProcessExecutor(Executor):

@@ -33,8 +33,13 @@ import shutil
 import stat
 import tempfile
 import threading
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
+import numpy as np
+
+from bogie.cosim.ssp import SSD_FILE, SSD_NS
 from bogie_core.errors import DependencyError, ParameterError
 
 __all__ = ["DependencyError", "ensure_ecos_runnable", "run_ssp_in_ecos", "LIBTBB", "APT_PACKAGE"]
@@ -105,11 +110,6 @@ def _check_args(step_size, n_steps, outputs):
 
 def _default_start_time(ssp_path) -> float:
     """startTime of the SSD's DefaultExperiment (0 if absent or unreadable)."""
-    import zipfile
-    from xml.etree import ElementTree as ET
-
-    from bogie.cosim.ssp import SSD_FILE, SSD_NS
-
     try:
         with zipfile.ZipFile(ssp_path) as z:
             root = ET.fromstring(z.read(SSD_FILE))
@@ -155,15 +155,13 @@ def run_ssp_in_ecos(ssp_path, step_size: float, n_steps: int, outputs: list, *, 
         Ecos failed to load the SSP, to initialise, or to read a variable
         (Ecos' own message included).
     """
-    import numpy as np
-
     outputs = list(outputs)
     _check_args(step_size, n_steps, outputs)
     ssp_path = Path(ssp_path).resolve()
     if not ssp_path.is_file():
         raise FileNotFoundError(f"SSP archive {ssp_path} not found")
     ensure_ecos_runnable()
-    from ecospy import EcosLib, EcosSimulation
+    from ecospy import EcosLib, EcosSimulation  # optional (the test extra), checked by ensure_ecos_runnable
 
     t0 = _default_start_time(ssp_path) if start_time is None else float(start_time)
     EcosLib.set_log_level(log_level)
