@@ -239,8 +239,6 @@ def _map_axis(spec, what, spacing):
         raise ParameterError(f"--map {what} axis: {unknown_parameter_message(name)}")
     if n < 2:
         raise ParameterError(f"--map {what} axis {name}: N must be >= 2, got {n}")
-    if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
-        raise ParameterError(f"--map {what} axis {name}: START and STOP must be finite and different")
     log = spacing == "log" or (spacing == "auto" and start > 0 and stop > 0
                                and max(start, stop) / min(start, stop) > 50)
     problems = []
