@@ -205,7 +205,8 @@ def test_closed_form_critical_speed_of_wheelset_on_springs(lam):
     p = vehicle_parameters("conventional")
     ky, kpsi = 5e6, 10e6
     sys_ = _wheelset_on_springs(ky, kpsi, p)
-    got = critical_speed(sys_, lam, vmax=3000 * KMH, tolerance=0.001 * KMH, classify=False).critical_speed / KMH
+    res = critical_speed(sys_, lam, vmax=3000 * KMH, tolerance=0.001 * KMH, classify=False)
+    got = res.critical_speed / KMH
     a0, r0, Iw, m, f11, f22 = p.a0, p.r0, p.I_wz, p.m_w, p.f11, p.f22
     X = Iw * f22 + m * f11 * a0 ** 2
     vc = math.sqrt(4 * a0 * r0 * X * (f11 * a0 ** 2 * ky + f22 * kpsi) / (4 * lam * X ** 2 - a0 * r0 * (Iw * ky - m * kpsi) ** 2))

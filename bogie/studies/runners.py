@@ -41,8 +41,9 @@ def _run_critical_speed(spec, inputs, opts, bundle):
     preset, joint_b, veh, inp = _split(inputs)
     model = _model(preset, joint_b, veh)
     # the study's options and figures are in km/h (the report edge); the analysis is in m/s
-    r = critical_speed(model, float(inp["conicity"]), vmax=opts["vmax_kmh"] * KMH, scan_step=opts["scan_step_kmh"] * KMH,
-                       tolerance=opts["tolerance_kmh"] * KMH, classify=bool(opts["classify"]))
+    r = critical_speed(model, float(inp["conicity"]), vmax=opts["vmax_kmh"] * KMH,
+                       scan_step=opts["scan_step_kmh"] * KMH, tolerance=opts["tolerance_kmh"] * KMH,
+                       classify=bool(opts["classify"]))
     out = {"critical_speed_kmh": to_kmh_rounded(r.critical_speed), "stable": r.critical_speed is None}
     if opts["classify"]:
         m = r.mode
