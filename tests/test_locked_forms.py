@@ -13,7 +13,8 @@ from bogie.analysis.curving import steady_curving
 from bogie.analysis.ride import ride_response
 from bogie.analysis.stability import critical_speed, critical_speed_map
 from bogie.cli import main
-from bogie.studies import sweep
+from bogie.studies import expand_cases, run_case, study_from_dict, validate_study
+from bogie.units import KMH, to_kmh_rounded
 from bogie.verification.validation import (
     FIG_7_15_CONICITIES,
     LOCKED_FORM_CONICITIES,
@@ -26,7 +27,7 @@ from bogie.verification.validation import (
     locked_forms_markdown,
 )
 from bogie_core.errors import ParameterError
-from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses
+from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses, nullity
 from vehicle_fmu.parameters import vehicle_parameters
 from vehicle_fmu.topology import DOF_INDEX as I
 
@@ -97,8 +98,6 @@ def test_model_i_thesis_reading_secondary_yaw_is_k_ppsi_over_alpha(alpha):
 @pytest.mark.parametrize("preset", ["model-1-set-2", "model-2-set-2"])
 def test_thesis_reading_is_a_conventional_vehicle(preset):
     # Li, thesis, Eq. (2-25): the degeneracy P of E is 2 for a conventional vehicle (4 for Models I/II free)
-    from vehicle_fmu.assembly import nullity
-
     assert nullity(build_vehicle(vehicle_parameters(preset), "locked", "thesis").E) == 2
 
 
@@ -125,28 +124,28 @@ def test_analyses_run_on_the_thesis_reading_and_agree_for_model_ii():
     # (the same vehicle up to rounding); Model I: the thesis reading curves differently (softer k_spsi).
     p2 = vehicle_parameters("model-2-set-2")
     c = {f: steady_curving(build_vehicle(p2, "locked", f), 200.0, 0.3) for f in LOCKED_FORMS}
-    assert np.allclose(c["thesis"].attack_angle_mrad, c["levers"].attack_angle_mrad, rtol=1e-7, atol=0)
+    assert np.allclose(c["thesis"].attack_angle, c["levers"].attack_angle, rtol=1e-7, atol=0)
     assert c["thesis"].lever_names == ()
-    r = {f: ride_response(build_vehicle(p2, "locked", f), 200.0, 0.1, n_freq=400) for f in LOCKED_FORMS}
+    r = {f: ride_response(build_vehicle(p2, "locked", f), 200.0 * KMH, 0.1, n_freq=400) for f in LOCKED_FORMS}
     for k in "ABCDE":
-        assert r["thesis"].weighted_rms_mg[k] == pytest.approx(r["levers"].weighted_rms_mg[k], rel=1e-7)
+        assert r["thesis"].weighted_rms[k] == pytest.approx(r["levers"].weighted_rms[k], rel=1e-7)
     p1 = vehicle_parameters("model-1-set-2")
     c1 = {f: steady_curving(build_vehicle(p1, "locked", f), 200.0, 0.3) for f in LOCKED_FORMS}
-    assert not np.allclose(c1["thesis"].attack_angle_mrad, c1["levers"].attack_angle_mrad, rtol=1e-3)
+    assert not np.allclose(c1["thesis"].attack_angle, c1["levers"].attack_angle, rtol=1e-3)
 
 
 # ------------------------------------------------------------------------------- critical speeds
 
 def test_locked_form_critical_speeds_model_ii_readings_agree():
-    # Issue 11: Model II at alpha = 140 (Table 7.8's form): both readings' critical speeds agree within the
-    # bisection tolerance (0.1 km/h) at every conicity; Model I at alpha = 30 (Table 7.7's form): the levers
+    # Issue 11: Model II at alpha = 140 (Table 7.8's form): both readings' critical speeds [m/s] agree within
+    # the bisection tolerance (0.1 km/h) at every conicity; Model I at alpha = 30 (Table 7.7's form): the levers
     # reading is faster (its secondary yaw stiffness is twice the thesis's) by 7-12 % (measured 7.7-11.0 %).
     speeds = locked_form_critical_speeds()
     for lv, th in zip(speeds["Model II"]["levers"], speeds["Model II"]["thesis"]):
-        assert lv is not None and abs(lv - th) <= 0.1
+        assert lv is not None and abs(lv - th) <= 0.1 * KMH
     for lam, lv, th in zip(LOCKED_FORM_CONICITIES, speeds["Model I"]["levers"], speeds["Model I"]["thesis"]):
         if lv is None:  # stable to 540 km/h (lambda = 0.05)
-            assert th is not None and th < 540.0
+            assert th is not None and th < 540.0 * KMH
             continue
         assert 1.07 <= lv / th <= 1.12, (lam, lv, th)
 
@@ -167,14 +166,15 @@ def test_critical_speed_map_follows_the_locked_form():
     # a --map of the thesis reading evaluates the thesis reading at every grid point (same as one by one)
     p = vehicle_parameters("model-1-set-2")
     m = critical_speed_map(p, "alpha", [20.0, 60.0], "conicity", [0.2], joint_b="locked", locked_form="thesis")
-    for x, v in zip([20.0, 60.0], m.critical_speed_kmh[0]):
+    for x, v in zip([20.0, 60.0], m.critical_speed[0]):
         one = critical_speed(build_vehicle(vehicle_parameters("model-1-set-2", alpha=x), "locked", "thesis"), 0.2,
-                             classify=False).critical_speed_kmh
+                             classify=False).critical_speed
         assert v == one
 
 
 def test_readme_locked_form_tables_are_current():
     # the README's locked-forms tables are generated: `python -m bogie.verification.validation --locked-forms`
+    # (km/h there, the report edge)
     assert locked_forms_markdown().strip() in (ROOT / "README.md").read_text()
 
 
@@ -195,8 +195,8 @@ def test_cli_locked_form_option(capsys):
     assert code == code2 == 0 and "thesis" in th["form"] and "thesis" not in lv["form"]
     direct = {f: critical_speed(build_vehicle(vehicle_parameters("model-1-set-2"), "locked", f), 0.2)
               for f in LOCKED_FORMS}
-    assert th["results"][0]["critical_speed_kmh"] == direct["thesis"].critical_speed_kmh
-    assert lv["results"][0]["critical_speed_kmh"] == direct["levers"].critical_speed_kmh
+    assert th["results"][0]["critical_speed_kmh"] == to_kmh_rounded(direct["thesis"].critical_speed)
+    assert lv["results"][0]["critical_speed_kmh"] == to_kmh_rounded(direct["levers"].critical_speed)
 
 
 @pytest.mark.parametrize("argv, culprit", [
@@ -220,15 +220,15 @@ def test_presets_show_prints_both_forms(capsys):
 
 
 def test_sweep_locked_form_axis(tmp_path):
-    study = sweep.study_from_dict({"analysis": "critical-speed", "preset": "model-1-set-2", "joint_b": "locked",
+    study = study_from_dict({"analysis": "critical-speed", "preset": "model-1-set-2", "joint_b": "locked",
                                    "set": {"conicity": 0.2}, "axes": {"locked_form": ["levers", "thesis"]}})
     spec = study.spec()
-    rows = {c["values"]["locked_form"]: sweep.run_case(spec, c) for c in sweep.expand_cases(study)}
+    rows = {c["values"]["locked_form"]: run_case(spec, c) for c in expand_cases(study)}
     p = vehicle_parameters("model-1-set-2")
     for form, row in rows.items():
         assert row["error"] is None
-        assert row["critical_speed_kmh"] == critical_speed(build_vehicle(p, "locked", form), 0.2,
-                                                           classify=False).critical_speed_kmh
+        assert row["critical_speed_kmh"] == to_kmh_rounded(critical_speed(build_vehicle(p, "locked", form), 0.2,
+                                                                          classify=False).critical_speed)
     assert rows["levers"]["critical_speed_kmh"] > rows["thesis"]["critical_speed_kmh"]
 
 
@@ -240,5 +240,5 @@ def test_sweep_locked_form_axis(tmp_path):
     ({"analysis": "cosim", "axes": {"locked_form": ["thesis"]}}, "does not apply"),
 ])
 def test_sweep_locked_form_refused(data, message):
-    problems = sweep.validate_study(data)
+    problems = validate_study(data)
     assert any(message in p for p in problems), problems

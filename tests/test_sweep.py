@@ -3,12 +3,21 @@ import csv
 import json
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from bogie.studies import sweep
-from bogie.studies.sweep import (
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the tomli backport
+    import tomli as tomllib
+
+from bogie.analysis.stability import critical_speed
+from bogie.cli import main
+from bogie.studies import (
+    builtin_studies,
     expand_cases,
     load_study,
     read_results,
@@ -17,7 +26,11 @@ from bogie.studies.sweep import (
     study_from_dict,
     validate_study,
 )
-from bogie_core.errors import StudyError  # noqa: E402
+from bogie.studies import executors, runners
+from bogie.units import KMH, to_kmh_rounded
+from bogie_core.errors import StudyError
+from vehicle_fmu.assembly import build_vehicle
+from vehicle_fmu.parameters import effective_stiffnesses, vehicle_parameters
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -104,8 +117,6 @@ def test_names_checked_per_analysis():
 
 
 def test_study_file_refused_before_anything_runs(tmp_path, capsys):
-    from bogie.cli import main
-
     f = tmp_path / "bad.toml"
     f.write_text('analysis = "critical-speed"\npreset = "model-1-set-2"\n[axes]\nk_pyy = [1e6, 2e6]\nke1 = []\n'
                  'ke2 = { start = 1e6, stop = 0, num = 10, log = true }\n')
@@ -123,23 +134,20 @@ def test_study_file_refused_before_anything_runs(tmp_path, capsys):
 
 
 def test_builtin_studies_and_docs_example_are_valid():
-    files = sweep.builtin_studies()
+    files = builtin_studies()
     for name in ("fig4-8", "fig4-10", "fig4-11", "fig4-14", "fig4-15", "fig4-16", "fig7-9", "fig7-11",
                  "cosim-default"):
         s = load_study(files[name])
         assert s.n_cases > 1 and s.name == name
     doc = (ROOT / "docs" / "sweeps.md").read_text()
     example = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
-    import tomllib
 
     assert validate_study(tomllib.loads(example)) == []
 
 
 def test_locked_form_yaw_stiffness_reproduces_table_7_5():
     # Li, thesis, Table 7.5: Model I ke = 3.37553e7 <-> alpha = 30, k_ppsi = 48.60 MN m (Eq. 7-2b)
-    from vehicle_fmu.parameters import effective_stiffnesses
-
-    p = sweep._vehicle_params("model-1-set-2", {"alpha": 30.0, "k_ppsi_locked": 48.60e6})
+    p = vehicle_parameters("model-1-set-2", {"alpha": 30.0, "k_ppsi_locked": 48.60e6})
     assert effective_stiffnesses(p)["ke1"] == pytest.approx(3.37553e7, rel=2e-4)
     assert p.b ** 2 * p.k_wo == pytest.approx(48.60e6) and p.k_wo / p.k_bo == pytest.approx(30.0)
 
@@ -181,12 +189,9 @@ def test_small_map_local_pool(small_local):
     assert 0.0 in [r["critical_speed_kmh"] for r in rows]  # ke1 = 1e9, ke2 = 1e6: unstable from rest
     assert csv_rows(res.csv_path)[0] == ["case_id", "ke1", "ke2", "critical_speed_kmh", "stable", "error"]
     # the same as one direct call
-    from bogie.analysis.stability import critical_speed
-    from vehicle_fmu.assembly import build_vehicle
-
-    model = build_vehicle(sweep._vehicle_params("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
-    direct = critical_speed(model, 0.1, vmax_kmh=400, scan_step_kmh=40, tolerance_kmh=5, classify=False)
-    assert rows[6]["critical_speed_kmh"] == direct.critical_speed_kmh
+    model = build_vehicle(vehicle_parameters("model-1-set-2", {"ke1": 1e9, "ke2": 1e6}))
+    direct = critical_speed(model, 0.1, vmax=400 * KMH, scan_step=40 * KMH, tolerance=5 * KMH, classify=False)
+    assert rows[6]["critical_speed_kmh"] == to_kmh_rounded(direct.critical_speed)
     assert [p.name for p in res.plot_paths] == ["critical_speed_kmh.png"] and res.plot_paths[0].stat().st_size
     if res.parquet_path is not None:
         import pyarrow.parquet as pq
@@ -275,8 +280,6 @@ def test_line_plot_of_a_1d_study(tmp_path):
 # ------------------------------------------------------------------------------------------- CLI
 
 def test_cli_help_documents_the_study_format(capsys):
-    from bogie.cli import main
-
     with pytest.raises(SystemExit) as e:
         main(["sweep", "--help"])
     assert e.value.code == 0
@@ -287,8 +290,6 @@ def test_cli_help_documents_the_study_format(capsys):
 
 
 def test_cli_runs_a_study_file(tmp_path, capsys):
-    from bogie.cli import main
-
     f = tmp_path / "s.toml"
     f.write_text('analysis = "critical-speed"\n[set]\nconicity = 0.2\n[axes]\nke1 = [1e7, 1e8]\n'
                  "[options]\nvmax_kmh = 400\nscan_step_kmh = 40\ntolerance_kmh = 5\n")
@@ -323,15 +324,15 @@ def test_worker_crash_costs_only_the_crashing_case(tmp_path, monkeypatch):
     # a case that kills its worker process (as an FMU can) breaks the pool: the suspects are re-run one
     # at a time in a fresh pool, the crashing case is recorded, the others are computed
     mod = tmp_path / "crash_helper.py"
-    mod.write_text("import os\nfrom bogie.studies import sweep\n\n"
+    mod.write_text("import os\nfrom bogie.studies import runners\n\n"
                    "def run_cases(spec, cases, bundle=None):\n"
                    "    if any(c['values']['conicity'] == 0.2 for c in cases):\n"
                    "        os._exit(3)\n"
-                   "    return sweep.run_cases(spec, cases, bundle)\n")
+                   "    return runners.run_cases(spec, cases, bundle)\n")
     monkeypatch.syspath_prepend(str(tmp_path))  # the spawned workers get this sys.path
     import crash_helper
 
-    monkeypatch.setattr(sweep, "run_cases", crash_helper.run_cases)
+    monkeypatch.setattr(runners, "run_cases", crash_helper.run_cases)
     study = study_from_dict({"name": "crash", "analysis": "critical-speed",
                              "axes": {"conicity": [0.1, 0.2, 0.3, 0.4, 0.15, 0.25]},
                              "options": {"vmax_kmh": 300, "scan_step_kmh": 50, "tolerance_kmh": 5}})
@@ -347,12 +348,9 @@ def test_upload_code_archive_is_importable_on_its_own(small_local, dask_cluster,
     # --upload-code: workers without the project get it as a zip (Client.upload_file). The zip alone must
     # import the analysis code (a separate interpreter, the zip first on sys.path), and a run with the
     # upload gives the same table as the local pool.
-    import subprocess
-    import sys
-
-    archive = sweep._code_archive()
+    archive = executors.code_archive()
     script = (f"import sys; sys.path.insert(0, {str(archive)!r}); import bogie.analysis.stability, vehicle_fmu.assembly, "
-              "bogie.studies.sweep; print(bogie.studies.sweep.__file__)")
+              "bogie.studies.run; print(bogie.studies.run.__file__)")
     res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().startswith(str(archive)), res.stdout

@@ -1,97 +1,149 @@
 """The project's numbers next to the thesis's published ones (the README's validation table).
 
-``python -m bogie.verification.validation`` prints the table in Markdown; ``tests/test_validation.py``
-runs it so the table cannot rot.
+This module is the one home of the thesis's published numbers that the project is checked against
+(:data:`THESIS_KE`, :data:`THESIS_LINKAGE_YAW`, :data:`THESIS_MINIMUM_CONICITIES`,
+:data:`THESIS_ATTACK_ANGLE`, :data:`THESIS_TABLE_3_8`, :data:`THESIS_RIDE_RMS`, and for the locked forms
+:data:`THESIS_TABLE_7_5`, :data:`THESIS_TABLE_7_6`); the tests read them
+from here. Each is kept as printed (a string), because the printed digits set the tolerance: a row
+agrees when ``|ours - thesis|`` is at most half a unit of the last printed digit (:func:`half_unit`),
+the precision the printed number itself has.
+
+``python -m bogie.verification.validation`` prints the table in Markdown (``--locked-forms``: the
+locked-forms subsection, issue 11); ``tests/test_validation.py`` and ``tests/test_locked_forms.py`` check
+that the README holds both as generated, so they cannot rot.
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
+from decimal import Decimal
 
 import numpy as np
 
-from vehicle_fmu.assembly import build_vehicle
+from bogie.analysis.curving import steady_curving, unconstrained_attack_angle
+from bogie.analysis.ride import ride_response
+from bogie.analysis.stability import critical_speed, minimum_conicities
+from bogie.units import KMH, MG, to_kmh
+from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses
 from vehicle_fmu.parameters import effective_stiffnesses, vehicle_parameters
 from vehicle_fmu.topology import DOF_INDEX
+
+#: Li, thesis, Sec. 7.3: effective linkage stiffness ke1 of Set 2 [N/m].
+THESIS_KE = {"model-1-set-2": "3.37553e7", "model-2-set-2": "0.94563e7"}
+#: Li, thesis, Sec. 5.3.3 (via shared/thesis/README.md): linkage yaw stiffness on the wheelset, the bogie
+#: frame and the carbody [MN*m].
+THESIS_LINKAGE_YAW = {"model-1-set-2": ("30.15", "61.52", "2.46"), "model-2-set-2": ("32.57", "113.75", "0.69")}
+#: Li, thesis, Sec. 4.4.2: minimum conicities (xi, zeta_bar) [-] (Eq. 4-15b/4-20b Model I, 4-24b/4-27 Model II).
+THESIS_MINIMUM_CONICITIES = {"model-1-set-1": ("0.0167", "0.0073"), "model-1-set-2": ("0.092", "0.043"),
+                             "model-2-set-1": ("0.0053", "0.0045"), "model-2-set-2": ("0.0288", "0.022")}
+#: Li, thesis, Sec. 3.4: attack angle of an unconstrained wheelset [rad] at cant deficiency phi_d [rad], g = 10 m/s^2.
+THESIS_ATTACK_ANGLE = {-0.11: "-6.875e-5", 0.053: "3.313e-5"}
+#: Li, thesis, Table 3.8 (R = 200 m, conicity 0.3): elastic yaw moments caused by lever errors [kN*m]:
+#: (preset, lever errors, label, (M_psi_w1, M_psi_w2, M_psi_w3, M_psi_w4), M_psi_TL); None where not transcribed.
+THESIS_TABLE_3_8 = (
+    ("model-1-set-2", {"e_l1": -0.1, "e_l3": -0.1}, "Model I, l1 = 0.945, l3 = 0.81",
+     ("19.2213", "-16.4374", "16.4374", "-19.2213"), "-8.4033"),
+    ("model-1-set-2", {"e_l1": 0.1, "e_l3": 0.1}, "Model I, l1 = 1.155, l3 = 0.99",
+     ("-10.9576", None, None, None), "-1.2743"),
+    ("model-2-set-2", {"e_l1": 0.1}, "Model II, l1 = 0.99", ("-4.7843", "4.7843", "-4.7843", "4.7843"), "-1.0362"),
+    ("model-2-set-2", {"e_l1": -0.1}, "Model II, l1 = 0.81", ("4.2398", "-4.2398", "4.2398", "-4.2398"), "1.3249"),
+)
+#: Li, thesis, Sec. 5.3.1: Model I (c_spsi = 1e6 N*m*s/rad, Sec. 5.3) weighted rms at A..E [mg], 200 km/h,
+#: conicity 0.1.
+THESIS_RIDE_RMS = {"A": "8.85", "B": "7.58", "C": "5.97", "D": "9.02", "E": "10.47"}
+
+# Notes on rows that do not agree (README, "What does not agree")
+_NOTES = {
+    "zeta_bar, model-2-set-1": "Eq. (4-27) as printed; see README",
+    "zeta_bar, model-2-set-2": "Eq. (4-27) as printed; see README",
+    "F_E M_psi_w1, Model I, l1 = 1.155, l3 = 0.99": "w2, w3 agree (15.7828); the -10 % case agrees in full",
+    "F_E M_psi_TL, Model II, l1 = 0.99": "wheelset moments agree",
+    "F_E M_psi_TL, Model II, l1 = 0.81": "same magnitude, opposite sign",
+    "unconstrained wheelset attack angle, phi_d = -0.11": "g = 10 m/s^2",
+    "unconstrained wheelset attack angle, phi_d = 0.053": "g = 10 m/s^2; ours 3.3125e-5 is exactly half-way",
+}
+
+
+def half_unit(printed: str) -> float:
+    """Half a unit of the last printed digit of a number as printed: ``"30.15"`` -> 0.005, ``"3.37553e7"`` -> 50."""
+    return 0.5 * 10.0 ** Decimal(printed).as_tuple().exponent
 
 
 @dataclass(frozen=True)
 class Row:
-    """One comparison: ``agrees`` is True when |ours - thesis| <= tolerance."""
+    """One comparison: ``agrees`` is True when |ours - thesis| <= tolerance (half a unit of the printed digit)."""
 
     quantity: str
     source: str
-    thesis: float
+    printed: str
     ours: float
-    tolerance: float
     unit: str
     note: str = ""
 
     @property
+    def thesis(self) -> float:
+        return float(self.printed)
+
+    @property
+    def tolerance(self) -> float:
+        return half_unit(self.printed)
+
+    @property
     def agrees(self) -> bool:
-        return abs(self.ours - self.thesis) <= self.tolerance
+        # a relative 1e-9 of slack for the binary representation: a value exactly half-way (3.3125e-5
+        # against the printed 3.313e-5) rounds to the printed digit and so agrees
+        return abs(self.ours - self.thesis) <= self.tolerance * (1 + 1e-9)
+
+
+def _row(quantity, source, printed, ours, unit):
+    return Row(quantity, source, printed, float(ours), unit, _NOTES.get(quantity, ""))
 
 
 def validation_rows() -> list:
     """Compute every comparison (a few seconds)."""
-    from bogie.analysis.curving import steady_curving, unconstrained_attack_angle
-    from bogie.analysis.ride import ride_response
-    from bogie.analysis.stability import minimum_conicities
-
     rows = []
-    m1, m2 = vehicle_parameters("model-1-set-2"), vehicle_parameters("model-2-set-2")
-    rows.append(Row("ke, Model I Set 2", "Sec. 7.3", 3.37553e7, effective_stiffnesses(m1)["ke1"], 5e1, "N/m"))
-    rows.append(Row("ke1, Model II Set 2", "Sec. 7.3", 0.94563e7, effective_stiffnesses(m2)["ke1"], 5e1, "N/m"))
     I = DOF_INDEX
-    for name, p, expect in (("Model I", m1, (30.15, 61.52, 2.46)), ("Model II", m2, (32.57, 113.75, 0.69))):
-        E = build_vehicle(p).group_elastic_matrix("linkage") / 1e6
-        for body, idx, val in zip(("wheelset", "bogie frame", "carbody"), ("psi_w1", "psi_TL", "psi_b"), expect):
-            rows.append(Row(f"linkage yaw stiffness on the {body}, {name}", "Sec. 5.3.3", val, E[I[idx], I[idx]],
-                            0.006, "MN*m"))
-    for preset, xi, zeta in (("model-1-set-1", 0.0167, 0.0073), ("model-1-set-2", 0.092, 0.043),
-                             ("model-2-set-1", 0.0053, 0.0045), ("model-2-set-2", 0.0288, 0.022)):
+    for preset, label in (("model-1-set-2", "ke, Model I Set 2"), ("model-2-set-2", "ke1, Model II Set 2")):
+        rows.append(_row(label, "Sec. 7.3", THESIS_KE[preset], effective_stiffnesses(vehicle_parameters(preset))["ke1"],
+                         "N/m"))
+    for preset, name in (("model-1-set-2", "Model I"), ("model-2-set-2", "Model II")):
+        E = build_vehicle(vehicle_parameters(preset)).group_elastic_matrix("linkage") / 1e6
+        for body, idx, printed in zip(("wheelset", "bogie frame", "carbody"), ("psi_w1", "psi_TL", "psi_b"),
+                                      THESIS_LINKAGE_YAW[preset]):
+            rows.append(_row(f"linkage yaw stiffness on the {body}, {name}", "Sec. 5.3.3", printed,
+                             E[I[idx], I[idx]], "MN*m"))
+    for preset, (xi, zeta) in THESIS_MINIMUM_CONICITIES.items():
         mc = minimum_conicities(vehicle_parameters(preset))
-        tol = 10 ** -(len(str(xi).split(".")[1]))
-        rows.append(Row(f"xi, {preset}", "Sec. 4.4.2, " + mc["xi_equation"], xi, mc["xi"], tol, "-"))
-        ztol = 10 ** -(len(str(zeta).split(".")[1]))
-        note = "Eq. (4-27) as printed; see README" if "4-27" in mc["zeta_bar_equation"] else ""
-        rows.append(Row(f"zeta_bar, {preset}", "Sec. 4.4.2, " + mc["zeta_bar_equation"].split(" (suspect")[0], zeta,
-                        mc["zeta_bar"], ztol, "-", note))
+        rows.append(_row(f"xi, {preset}", "Sec. 4.4.2, " + mc["xi_equation"], xi, mc["xi"], "-"))
+        rows.append(_row(f"zeta_bar, {preset}", "Sec. 4.4.2, " + mc["zeta_bar_equation"].split(" (suspect")[0], zeta,
+                         mc["zeta_bar"], "-"))
     g10 = vehicle_parameters("model-1-set-2", {"g": 10.0})
-    rows.append(Row("unconstrained wheelset attack angle, phi_d = -0.11", "Sec. 3.4", -6.875e-5,
-                    unconstrained_attack_angle(g10, -0.11), 5e-9, "rad", "g = 10 m/s^2"))
-    rows.append(Row("unconstrained wheelset attack angle, phi_d = 0.053", "Sec. 3.4", 3.313e-5,
-                    unconstrained_attack_angle(g10, 0.053), 1e-8, "rad", "g = 10 m/s^2; 3.3125e-5 printed to 4 digits"))
-    for preset, errors, label, thesis, notes in (
-            ("model-1-set-2", {"e_l1": -0.1, "e_l3": -0.1}, "Model I, l1 = 0.945, l3 = 0.81", (19.2213, -8.4033),
-             ("", "")),
-            ("model-1-set-2", {"e_l1": 0.1, "e_l3": 0.1}, "Model I, l1 = 1.155, l3 = 0.99", (-10.9576, -1.2743),
-             ("w2, w3 agree (15.7828); the -10 % case agrees in full", "")),
-            ("model-2-set-2", {"e_l1": 0.1}, "Model II, l1 = 0.99", (-4.7843, -1.0362), ("", "wheelset moments agree")),
-            ("model-2-set-2", {"e_l1": -0.1}, "Model II, l1 = 0.81", (4.2398, 1.3249), ("", "same magnitude, opposite sign"))):
+    for phi_d, printed in THESIS_ATTACK_ANGLE.items():
+        rows.append(_row(f"unconstrained wheelset attack angle, phi_d = {phi_d:g}", "Sec. 3.4", printed,
+                         unconstrained_attack_angle(g10, phi_d), "rad"))
+    for preset, errors, label, wheelsets, tl in THESIS_TABLE_3_8:
         res = steady_curving(build_vehicle(vehicle_parameters(preset, errors)), 200.0, 0.3)
-        rows.append(Row(f"F_E M_psi_w1, {label}", "Table 3.8", thesis[0], res.F_E[I["psi_w1"]] / 1e3, 5e-4, "kN*m",
-                        notes[0]))
-        rows.append(Row(f"F_E M_psi_TL, {label}", "Table 3.8", thesis[1], res.F_E[I["psi_TL"]] / 1e3, 5e-4, "kN*m",
-                        notes[1]))
-    ride = ride_response(build_vehicle(vehicle_parameters("model-1-set-2", {"c_spsi": 1e6})), 200.0, 0.1)
-    for point, val in zip("ABCDE", (8.85, 7.58, 5.97, 9.02, 10.47)):
-        rows.append(Row(f"Model I weighted rms at {point}, 200 km/h, lambda = 0.1", "Sec. 5.3.1", val,
-                        ride.weighted_rms_mg[point], 0.005, "mg", "open question, see README"))
+        rows.append(_row(f"F_E M_psi_w1, {label}", "Table 3.8", wheelsets[0], res.F_E[I["psi_w1"]] / 1e3, "kN*m"))
+        rows.append(_row(f"F_E M_psi_TL, {label}", "Table 3.8", tl, res.F_E[I["psi_TL"]] / 1e3, "kN*m"))
+    ride = ride_response(build_vehicle(vehicle_parameters("model-1-set-2", {"c_spsi": 1e6})), 200.0 * KMH, 0.1)
+    for point, printed in THESIS_RIDE_RMS.items():
+        rows.append(Row(f"Model I weighted rms at {point}, 200 km/h, lambda = 0.1", "Sec. 5.3.1", printed,
+                        ride.weighted_rms[point] / MG, "mg", "open question, see README"))
     return rows
 
 
 # ----------------------------------------------------------------------------------------------------------
 # The locked (conventional) forms of Models I and II: the thesis's numbers, and both readings (issue 11)
 
-# Li, thesis, Table 7.5 (Model I, ke = 3.37553e7 N/m): alpha -> k_ppsi [N*m/rad], printed as k_ppsi x 10 MN*m
-# with three decimals, so one unit of the printed digit is 1e4 N*m.
-THESIS_TABLE_7_5 = {20: 42.45e6, 30: 48.60e6, 40: 54.75e6, 50: 60.90e6, 60: 67.05e6, 70: 73.21e6, 80: 79.35e6}
-# Li, thesis, Table 7.6 (Model II, ke1 = ke2 = 0.94563e7 N/m): alpha -> (k_ppsi [N*m/rad], ke3 [N/m]); ke3 is
-# printed x 1e9 with three decimals (one unit = 1e6 N/m).
-THESIS_TABLE_7_6 = {90: (39.47e6, 0.851e9), 100: (42.91e6, 0.946e9), 110: (46.36e6, 1.040e9),
-                    120: (49.81e6, 1.135e9), 130: (53.25e6, 1.229e9), 140: (56.70e6, 1.324e9),
-                    150: (60.15e6, 1.419e9), 200: (77.38e6, 1.891e9)}
-TABLE_7_5_6_UNITS = {"k_ppsi": 1e4, "ke3": 1e6}  # one unit of the printed digit [N*m/rad, N/m]
+#: Li, thesis, Table 7.5 (Model I, ke = 3.37553e7 N/m): alpha -> k_ppsi [N*m/rad], printed as k_ppsi x 10 MN*m
+#: with three decimals (4.245 -> "4.245e7": one unit of the printed digit is 1e4 N*m).
+THESIS_TABLE_7_5 = {20: "4.245e7", 30: "4.860e7", 40: "5.475e7", 50: "6.090e7", 60: "6.705e7", 70: "7.321e7",
+                    80: "7.935e7"}
+#: Li, thesis, Table 7.6 (Model II, ke1 = ke2 = 0.94563e7 N/m): alpha -> (k_ppsi [N*m/rad], ke3 [N/m]); k_ppsi
+#: printed as in Table 7.5, ke3 x 1e9 with three decimals (0.851 -> "0.851e9": one unit is 1e6 N/m).
+THESIS_TABLE_7_6 = {90: ("3.947e7", "0.851e9"), 100: ("4.291e7", "0.946e9"), 110: ("4.636e7", "1.040e9"),
+                    120: ("4.981e7", "1.135e9"), 130: ("5.325e7", "1.229e9"), 140: ("5.670e7", "1.324e9"),
+                    150: ("6.015e7", "1.419e9"), 200: ("7.738e7", "1.891e9")}
 # Entries our closed forms (Eq. 7-2b, 7-3b with the Set 2 springs) miss by more than half a printed unit, and why.
 TABLE_7_5_6_NOTES = {
     ("Model I", "k_ppsi", 60): "0.57 of a unit: 6.7056 printed 6.705",
@@ -111,10 +163,8 @@ def locked_form_table_rows() -> list:
 
     k_ppsi = b^2 k_w is the same in both readings of the locked form (it is the wheelset rods');
     ours are read off the thesis reading's elastic matrix (``locked_yaw_stiffnesses``). Tolerance:
-    half a unit of the printed digit.
+    half a unit of the printed digit (:class:`Row`).
     """
-    from vehicle_fmu.assembly import locked_yaw_stiffnesses
-
     rows = []
     cases = [("Model I", "model-1-set-2", "Table 7.5", a, {"k_ppsi": k}) for a, k in THESIS_TABLE_7_5.items()]
     cases += [("Model II", "model-2-set-2", "Table 7.6", a, {"k_ppsi": k, "ke3": e})
@@ -123,57 +173,48 @@ def locked_form_table_rows() -> list:
         p = vehicle_parameters(preset, alpha=float(alpha))
         ours = {"k_ppsi": locked_yaw_stiffnesses(p, "thesis")["k_ppsi_outboard"],
                 "ke3": effective_stiffnesses(p).get("ke3")}
-        for name, value in thesis.items():
-            scale, unit = (1e6, "MN*m") if name == "k_ppsi" else (1e9, "GN/m")
+        for name, printed in thesis.items():
             rows.append(Row(f"{name}, {model}, alpha = {alpha:g}", f"{table}, Eq. (7-{'2' if model == 'Model I' else '3'}b)",
-                            value / scale, ours[name] / scale, 0.5 * TABLE_7_5_6_UNITS[name] / scale, unit,
+                            printed, float(ours[name]), "N*m/rad" if name == "k_ppsi" else "N/m",
                             TABLE_7_5_6_NOTES.get((model, name, alpha), "")))
     return rows
 
 
 def locked_form_critical_speeds(conicities=LOCKED_FORM_CONICITIES) -> dict:
-    """Critical speeds [km/h] of both readings of the locked forms of Tables 7.7 / 7.8 against conicity.
+    """Critical speeds [m/s] of both readings of the locked forms of Tables 7.7 / 7.8 against conicity.
 
     Returns
     -------
     dict
         ``{model: {"levers": [...], "thesis": [...]}}`` for Model I (alpha = 30) and Model II
-        (alpha = 140), Set 2, no secondary yaw damping; None where stable to 540 km/h.
+        (alpha = 140), Set 2, no secondary yaw damping; None where stable to 150 m/s (540 km/h).
     """
-    from bogie.analysis.stability import critical_speed
-    from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle
-
     out = {}
     for model, preset, alpha in LOCKED_FORM_CASES:
         p = vehicle_parameters(preset, alpha=alpha)
-        out[model] = {form: [critical_speed(build_vehicle(p, "locked", form), lam, classify=False).critical_speed_kmh
+        out[model] = {form: [critical_speed(build_vehicle(p, "locked", form), lam, classify=False).critical_speed
                              for lam in conicities] for form in LOCKED_FORMS}
     return out
 
 
 def fig_7_15_alpha_sensitivity(alphas=FIG_7_15_ALPHAS, conicities=FIG_7_15_CONICITIES) -> dict:
-    """Model I locked critical speed [km/h] over alpha with ke held (Eq. 7-2b), both readings.
+    """Model I locked critical speed [m/s] over alpha with ke held (Eq. 7-2b), both readings.
 
     Returns
     -------
     dict
-        ``{form: array (len(conicities), len(alphas))}``.
+        ``{form: array (len(conicities), len(alphas))}`` [m/s], NaN where stable to 150 m/s.
     """
-    from bogie.analysis.stability import critical_speed
-    from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle
-
     out = {}
     for form in LOCKED_FORMS:
         grid = [[critical_speed(build_vehicle(vehicle_parameters("model-1-set-2", alpha=a), "locked", form), lam,
-                                classify=False).critical_speed_kmh for a in alphas] for lam in conicities]
+                                classify=False).critical_speed for a in alphas] for lam in conicities]
         out[form] = np.array([[np.nan if v is None else v for v in row] for row in grid])
     return out
 
 
 def locked_forms_markdown() -> str:
-    """The README's locked-forms tables (Tables 7.5 / 7.6, both readings' stiffnesses and critical speeds)."""
-    from vehicle_fmu.assembly import locked_yaw_stiffnesses
-
+    """The README's locked-forms tables (Tables 7.5 / 7.6, both readings' stiffnesses and critical speeds [km/h])."""
     lines = [markdown_table(locked_form_table_rows()), "",
              "| form (Set 2) | alpha | k_ppsi a wheelset [MN*m] | k_spsi a bogie, levers [MN*m] | "
              "k_spsi a bogie, thesis [MN*m] |", "|---|---|---|---|---|"]
@@ -184,8 +225,8 @@ def locked_forms_markdown() -> str:
                      f"(= k_ppsi/{lv['alpha']:.4g}) | {th['k_spsi'] / 1e6:.4g} (= k_ppsi/{th['alpha']:.4g}) |")
     speeds = locked_form_critical_speeds()
 
-    def kmh(v):
-        return "stable" if v is None else f"{v:.1f}"
+    def kmh(v):  # [m/s] -> the report's km/h
+        return "stable" if v is None else f"{to_kmh(v):.1f}"
 
     def ratio(a, b):
         return "" if a is None or b is None else f"{a / b:.3f}"
@@ -198,7 +239,7 @@ def locked_forms_markdown() -> str:
                      f"{ratio(m1['levers'][i], m1['thesis'][i])} | {kmh(m2['levers'][i])} | "
                      f"{kmh(m2['thesis'][i])} | {ratio(m2['levers'][i], m2['thesis'][i])} |")
     sens = fig_7_15_alpha_sensitivity()
-    lines += ["", "| Model I, ke held | " + " | ".join(f"alpha = {a:g}" for a in FIG_7_15_ALPHAS)
+    lines += ["", "| Model I, ke held [km/h] | " + " | ".join(f"alpha = {a:g}" for a in FIG_7_15_ALPHAS)
               + " | spread |", "|---|" + "---|" * (len(FIG_7_15_ALPHAS) + 1)]
     for form, grid in sens.items():
         for lam, row in zip(FIG_7_15_CONICITIES, grid):
@@ -210,14 +251,17 @@ def locked_forms_markdown() -> str:
 
 def markdown_table(rows=None) -> str:
     rows = validation_rows() if rows is None else rows
-    lines = ["| quantity | thesis | ours | unit | source | agrees | note |", "|---|---|---|---|---|---|---|"]
+    lines = ["| quantity | thesis | ours | tolerance | unit | source | agrees | note |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r.quantity} | {r.thesis:.6g} | {r.ours:.6g} | {r.unit} | {r.source} | "
-                     f"{'yes' if r.agrees else '**no**'} | {r.note} |")
+        note = r.note
+        rel = abs(r.ours / r.thesis - 1.0)
+        if not r.agrees and rel < 1e-3:  # a near miss: say by how much
+            note = "; ".join(filter(None, (note, f"off by {abs(r.ours - r.thesis):.2g} ({100 * rel:.2g} %)")))
+        lines.append(f"| {r.quantity} | {r.printed} | {r.ours:.6g} | {r.tolerance:g} | {r.unit} | {r.source} | "
+                     f"{'yes' if r.agrees else '**no**'} | {note} |")
     return "\n".join(lines)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    import sys
-
     print(locked_forms_markdown() if "--locked-forms" in sys.argv[1:] else markdown_table())
