@@ -39,11 +39,11 @@ class BogieVehicle(ContractSlave):
                 self.values[vr] = int(self.value("initial_joint_b")) if lever is not None else 0
 
     def setup(self):
-        from vehicle_fmu.parameters import parse_override, vehicle_parameters
+        from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
         from vehicle_fmu.time_domain import TrackInputs, VehicleSimulator
 
         v = self.value
-        overrides = dict(parse_override(item) for item in v("overrides").split(";") if item.strip())
+        overrides = parse_overrides(v("overrides"))
         self.sim = VehicleSimulator(vehicle_parameters(v("preset"), overrides), v("speed"), v("conicity"),
                                     initial_joint_b=v("initial_joint_b"), lock_tolerance=v("lock_tolerance"),
                                     divergence_limit=v("divergence_limit"))

@@ -22,11 +22,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
+from bogie.units import KMH, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, default_connections
 from bogie_core.errors import BogieError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
+from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
-DEFAULT_SPEED = 80.0 / 3.6  # m/s
+DEFAULT_SPEED = 80.0 * KMH  # m/s
 CONTROLLER_FMUS = {
     "curve-detection": "ControllerCurveDetection.fmu",
     "always-locked": "ControllerAlwaysLocked.fmu",
@@ -45,9 +47,7 @@ def vehicle_geometry(preset: str, overrides: str = "") -> dict:
     BogieError
         An unknown preset or parameter, or an invalid value (what the vehicle FMU would refuse).
     """
-    from vehicle_fmu.parameters import parse_override, vehicle_parameters
-
-    params = vehicle_parameters(preset, dict(parse_override(item) for item in overrides.split(";") if item.strip()))
+    params = vehicle_parameters(preset, parse_overrides(overrides))
     return {name: float(getattr(params, name)) for name in GEOMETRY}
 
 
@@ -199,11 +199,11 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
     mx, changes = summary.get("max_abs", {}), summary.get("changes", [])
     out = {"mode_changes": [c for c in changes if belongs(c["variable"], "controller", "mode_")],
            "joint_b_changes": [c for c in changes if belongs(c["variable"], "vehicle", "jointB_state_")]}
-    for key, prefix in (("max_abs_lateral_displacement_mm", "lateral_displacement_"),
-                        ("max_abs_attack_angle_mrad", "attack_angle_")):
+    for key, prefix, unit in (("max_abs_lateral_displacement_mm", "lateral_displacement_", MM),
+                              ("max_abs_attack_angle_mrad", "attack_angle_", MRAD)):
         peaks = [v for k, v in mx.items() if belongs(k, "vehicle", prefix)]
         if peaks:
-            out[key] = 1e3 * max(peaks)  # m -> mm, rad -> mrad
+            out[key] = max(peaks) / unit
     return out
 
 
