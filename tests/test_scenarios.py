@@ -3,10 +3,13 @@
 Issue 7: the track FMU has its own ``a`` and ``l0``; the scenario layer must pass it the vehicle's (after the
 overrides), and a system whose track disagrees with its vehicle is refused with an error naming the parameter.
 """
+import numpy as np
 import pytest
 
 from bogie.cosim.scenarios import geometry_problems, standard_system, vehicle_summary
-from bogie_core.errors import SystemDescriptionError
+from bogie.units import KMH
+from bogie.verification.monolithic import simulate_monolithic
+from bogie_core.errors import ParameterError, SystemDescriptionError
 
 
 def test_track_gets_the_vehicle_geometry_after_the_overrides(tmp_path):
@@ -21,6 +24,21 @@ def test_a_track_with_another_geometry_is_refused_by_name(tmp_path):
         standard_system(tmp_path, overrides="a=1.3", track_extra={"a": 1.25}, stop_time=1.0)
     assert "track parameter a = 1.25 m differs from a = 1.3 m of vehicle 'vehicle'" in str(err.value)
     assert len(err.value.problems) == 1
+
+
+def test_monolithic_reference_gives_the_track_the_vehicle_geometry():
+    # Issue 7: the monolithic reference (what the co-simulation is checked against) takes the track's a and l0
+    # from the vehicle, as standard_system does: a vehicle with l0 = 7 m on the thesis transition (entering it
+    # at 80 m, 2 s at 80 km/h) moves exactly as with the track given l0 = 7 m explicitly (before, the track kept
+    # its own 8.75 m and the wheelsets met the curve at the wrong places); a track with another l0 is refused.
+    track = {"route": "thesis-transition", "irregularities": "none", "start_distance": 80.0}
+    times = np.linspace(0.0, 2.0, 201)
+    got = simulate_monolithic("model-2-set-2", "l0=7.0", 80.0 * KMH, 0.2, "free", track, times)
+    want = simulate_monolithic("model-2-set-2", "l0=7.0", 80.0 * KMH, 0.2, "free", {**track, "l0": 7.0}, times)
+    assert np.abs(want.lateral_displacement).max() > 1e-3  # the wheelsets do move on the transition (mm)
+    assert np.array_equal(got.lateral_displacement, want.lateral_displacement)
+    with pytest.raises(ParameterError, match="track parameter l0 = 8.75 m differs from the vehicle's l0 = 7.0 m"):
+        simulate_monolithic("model-2-set-2", "l0=7.0", 80.0 * KMH, 0.2, "free", {**track, "l0": 8.75}, times)
 
 
 def test_geometry_check_follows_the_interfaces_not_the_names(tmp_path):

@@ -14,6 +14,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from bogie.cosim.scenarios import GEOMETRY
+from bogie_core.errors import ParameterError
 from track_fmu.track_model import TrackModel
 from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 from vehicle_fmu.time_domain import FREE, LOCKED, TrackInputs, VehicleSimulator
@@ -67,16 +69,28 @@ def simulate_monolithic(preset: str, overrides: str, speed: float, conicity: flo
     joint_b : {"free", "locked"}
         Held for the whole run.
     track_parameters : dict
-        Parameters of the track (as the track FMU takes them; speed is set here).
+        Parameters of the track (as the track FMU takes them). Speed is set here, and the track's geometry
+        (``a``, ``l0``) is the vehicle's, as :func:`bogie.cosim.scenarios.standard_system` gives it.
     times : array_like
         Output times [s], starting at 0.
     forcing_step : float
         Grid of the track forcing, interpolated by a cubic spline [s].
+
+    Raises
+    ------
+    ParameterError
+        ``track_parameters`` giving the track another ``a`` or ``l0`` than the vehicle's.
     """
     params = vehicle_parameters(preset, parse_overrides(overrides))
+    geometry = {name: float(getattr(params, name)) for name in GEOMETRY}
+    clashes = [f"track parameter {name} = {track_parameters[name]!r} m differs from the vehicle's {name} = "
+               f"{value!r} m" for name, value in geometry.items()
+               if name in track_parameters and track_parameters[name] != value]
+    if clashes:
+        raise ParameterError(clashes, "monolithic reference")
     times = np.asarray(times, dtype=float)
     t_end = float(times[-1])
-    track = TrackModel({**track_parameters, "speed": speed}, start_time=0.0, stop_time=t_end)
+    track = TrackModel({**track_parameters, **geometry, "speed": speed}, start_time=0.0, stop_time=t_end)
     sim = VehicleSimulator(params, speed, conicity, initial_joint_b=FREE if joint_b == "free" else LOCKED)
     cfg = sim._configuration(1e-3)  # A, B and the force patterns of this joint-B configuration
     A, B = cfg["A"], cfg["B"]
