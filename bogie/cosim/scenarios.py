@@ -22,10 +22,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
+from bogie.cosim.master import Master
+from bogie.cosim.system import Component, Connection, SystemDescription, component_interfaces
 from bogie.units import KMH, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, default_connections
-from bogie_core.errors import BogieError, SystemDescriptionError
+from bogie_core.errors import BogieError, RouteError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
+from track_fmu.routes import parse_route
 from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
 DEFAULT_SPEED = 80.0 * KMH  # m/s
@@ -75,10 +78,6 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         A bad route (for the default stop time), or ``track_extra`` giving the track another geometry than the
         vehicle's (see :func:`geometry_problems`).
     """
-    from bogie.cosim.system import Component, Connection, SystemDescription
-    from track_fmu.geometry import RouteError
-    from track_fmu.routes import parse_route
-
     fmu_dir = Path(fmu_dir)
     if stop_time is None:
         try:
@@ -127,8 +126,6 @@ def with_controller(system, controller_path):
     SystemDescriptionError
         When the system has no controller.
     """
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system)
     targets = ({n for n, i in interfaces.items() if i == "controller"}
                or {c.name for c in system.components if c.name == "controller"})
@@ -148,8 +145,6 @@ def geometry_problems(system, interfaces=None) -> list:
     the vehicle's preset and overrides (:func:`vehicle_geometry`). A vehicle whose parameters are invalid is
     left to the vehicle FMU to refuse.
     """
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system) if interfaces is None else interfaces
     track_start, vehicle_start = by_name(TRACK), by_name(VEHICLE)
     pairs = {(c.start_component, c.end_component) for c in system.connections
@@ -223,9 +218,6 @@ def run_system(system, out_dir, **master_options):
     CoSimulationError
         An FMU failed (the summary and the rows computed so far are written).
     """
-    from bogie.cosim.master import Master
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system)
     problems = geometry_problems(system, interfaces)
     if problems:

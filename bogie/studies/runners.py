@@ -16,7 +16,7 @@ from pathlib import Path
 from bogie.analysis.curving import necessary_conicity, steady_curving
 from bogie.analysis.ride import POINTS, STROKES, ride_response
 from bogie.analysis.stability import critical_speed
-from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, run_system  # fmpy: loaded by run_system
+from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, run_system
 from bogie.studies.cases import resolved_inputs
 from bogie.studies.schema import CHOICES, vehicle_names
 from bogie.units import KMH, MG, MM, MRAD, to_kmh_rounded
