@@ -39,11 +39,11 @@ class BogieVehicle(ContractSlave):
                 self.values[vr] = int(self.value("initial_joint_b")) if lever is not None else 0
 
     def setup(self):
-        from vehicle_fmu.parameters import parse_override, vehicle_parameters
+        from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
         from vehicle_fmu.time_domain import TrackInputs, VehicleSimulator
 
         v = self.value
-        overrides = dict(parse_override(item) for item in v("overrides").split(";") if item.strip())
+        overrides = parse_overrides(v("overrides"))
         preset, problem = resolve_choice(self.parameters(), "preset", VEHICLE)  # preset_number > 0 first
         if problem:
             raise ParameterError([problem])

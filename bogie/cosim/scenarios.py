@@ -22,11 +22,16 @@ from dataclasses import replace
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST
+from bogie.cosim.master import Master
+from bogie.cosim.system import Component, Connection, SystemDescription, component_interfaces
+from bogie.units import KMH, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, choice_parameters, default_connections, resolve_choice
-from bogie_core.errors import BogieError, SystemDescriptionError
+from bogie_core.errors import BogieError, RouteError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
+from track_fmu.routes import parse_route
+from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
-DEFAULT_SPEED = 80.0 / 3.6  # m/s
+DEFAULT_SPEED = 80.0 * KMH  # m/s
 CONTROLLER_FMUS = {
     "curve-detection": "ControllerCurveDetection.fmu",
     "always-locked": "ControllerAlwaysLocked.fmu",
@@ -45,9 +50,7 @@ def vehicle_geometry(preset: str, overrides: str = "") -> dict:
     BogieError
         An unknown preset or parameter, or an invalid value (what the vehicle FMU would refuse).
     """
-    from vehicle_fmu.parameters import parse_override, vehicle_parameters
-
-    params = vehicle_parameters(preset, dict(parse_override(item) for item in overrides.split(";") if item.strip()))
+    params = vehicle_parameters(preset, parse_overrides(overrides))
     return {name: float(getattr(params, name)) for name in GEOMETRY}
 
 
@@ -75,10 +78,6 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         A bad route (for the default stop time), or ``track_extra`` giving the track another geometry than the
         vehicle's (see :func:`geometry_problems`).
     """
-    from bogie.cosim.system import Component, Connection, SystemDescription
-    from track_fmu.geometry import RouteError
-    from track_fmu.routes import parse_route
-
     fmu_dir = Path(fmu_dir)
     if stop_time is None:
         try:
@@ -130,8 +129,6 @@ def with_controller(system, controller_path):
     SystemDescriptionError
         When the system has no controller.
     """
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system)
     targets = ({n for n, i in interfaces.items() if i == "controller"}
                or {c.name for c in system.components if c.name == "controller"})
@@ -151,8 +148,6 @@ def geometry_problems(system, interfaces=None) -> list:
     the vehicle's preset and overrides (:func:`vehicle_geometry`). A vehicle whose parameters are invalid is
     left to the vehicle FMU to refuse.
     """
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system) if interfaces is None else interfaces
     track_start, vehicle_start = by_name(TRACK), by_name(VEHICLE)
     pairs = {(c.start_component, c.end_component) for c in system.connections
@@ -206,11 +201,11 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
     mx, changes = summary.get("max_abs", {}), summary.get("changes", [])
     out = {"mode_changes": [c for c in changes if belongs(c["variable"], "controller", "mode_")],
            "joint_b_changes": [c for c in changes if belongs(c["variable"], "vehicle", "jointB_state_")]}
-    for key, prefix in (("max_abs_lateral_displacement_mm", "lateral_displacement_"),
-                        ("max_abs_attack_angle_mrad", "attack_angle_")):
+    for key, prefix, unit in (("max_abs_lateral_displacement_mm", "lateral_displacement_", MM),
+                              ("max_abs_attack_angle_mrad", "attack_angle_", MRAD)):
         peaks = [v for k, v in mx.items() if belongs(k, "vehicle", prefix)]
         if peaks:
-            out[key] = 1e3 * max(peaks)  # m -> mm, rad -> mrad
+            out[key] = max(peaks) / unit
     return out
 
 
@@ -230,9 +225,6 @@ def run_system(system, out_dir, **master_options):
     CoSimulationError
         An FMU failed (the summary and the rows computed so far are written).
     """
-    from bogie.cosim.master import Master
-    from bogie.cosim.system import component_interfaces
-
     interfaces = component_interfaces(system)
     problems = geometry_problems(system, interfaces)
     if problems:
