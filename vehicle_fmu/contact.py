@@ -210,43 +210,51 @@ class ParametricTread(ContactGeometry):
                 problems.append(f"tread {name} is invalid: {getattr(self, name)!r}")
         if problems:
             raise ParameterError(problems)
+        n = self.exponent
+        c = 2.0 * (self.rise - 1.0) * self.conicity / (_wallis(n) * self.flange_clearance ** (n - 1.0))
+        object.__setattr__(self, "_c", c)
+        object.__setattr__(self, "_root", self.conicity + n * c * self.flange_clearance ** (n - 1.0))
 
     @property
     def coefficient(self) -> float:
         """c [m^(1-n)]."""
-        n = self.exponent
-        return 2.0 * (self.rise - 1.0) * self.conicity / (_wallis(n) * self.flange_clearance ** (n - 1.0))
+        return self._c
 
     @property
     def root_slope(self) -> float:
         """tan of the contact angle at the flange root, rho'(y_f) [-]."""
-        n = self.exponent
-        return self.conicity + n * self.coefficient * self.flange_clearance ** (n - 1.0)
+        return self._root
 
     def rolling_radius_increase(self, s):
         """rho(s) [m] for contact-point shifts s towards the flange [m]."""
         s = np.asarray(s, dtype=float)
-        lam, c, n, yf = self.conicity, self.coefficient, self.exponent, self.flange_clearance
+        lam, yf = self.conicity, self.flange_clearance
         sp = np.clip(s, 0.0, yf)
-        return lam * s + c * sp ** n + (self.root_slope - lam) * np.maximum(s - yf, 0.0)
+        return lam * s + self._c * sp ** self.exponent + (self._root - lam) * np.maximum(s - yf, 0.0)
 
     def contact_angle_tangent(self, s):
         """tan of the contact angle, rho'(s) [-]."""
         s = np.asarray(s, dtype=float)
         sp = np.clip(s, 0.0, self.flange_clearance)
-        return self.conicity + self.exponent * self.coefficient * sp ** (self.exponent - 1.0)
+        return self.conicity + self.exponent * self._c * sp ** (self.exponent - 1.0)
 
     def rolling_radius_difference(self, y):
+        """rho(y) - rho(-y) [m], in closed form (one branch per side)."""
         y = np.asarray(y, dtype=float)
-        return self.rolling_radius_increase(y) - self.rolling_radius_increase(-y)
+        a = np.abs(y)
+        ac = np.minimum(a, self.flange_clearance)
+        return np.sign(y) * (2.0 * self.conicity * a + self._c * ac ** self.exponent
+                             + (self._root - self.conicity) * (a - ac))
 
     def contact_angle_tangents(self, y):
         y = np.asarray(y, dtype=float)
         return self.contact_angle_tangent(y), self.contact_angle_tangent(-y)
 
     def contact_angle_difference(self, y):
+        """rho'(y) - rho'(-y) [-], in closed form."""
         y = np.asarray(y, dtype=float)
-        return self.contact_angle_tangent(y) - self.contact_angle_tangent(-y)
+        ac = np.minimum(np.abs(y), self.flange_clearance)
+        return np.sign(y) * (self.exponent * self._c) * ac ** (self.exponent - 1.0)
 
 
 @dataclass(frozen=True)

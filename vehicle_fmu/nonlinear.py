@@ -1,0 +1,282 @@
+"""Time integration of the vehicle with nonlinear wheel-rail contact (issue 12).
+
+Method: **exponential integrator with an implicit first-order-hold contact correction** (an exponential
+trapezoidal rule, "ETD2" of Cox & Matthews, J. Comput. Phys. 176 (2002) 430-455, made implicit). The
+equations are split into the linear model of the thesis and a correction on the wheelsets::
+
+    x' = A x + B_u u + B_c dQ(x, u),       dQ = Q_nonlinear(x, u) - Q_linear(x, u)
+
+A (34 x 34) is the linear state matrix at the speed and small-amplitude conicity (it holds the stiff creep
+damping 2 f22 / v), dQ the 2 n_w contact forces (lateral force, yaw moment of each wheelset) of the
+nonlinear contact (:class:`vehicle_fmu.contact.WheelsetContact`) less the thesis's linear ones. Over a step
+of h the linear part is integrated exactly (matrix exponential) and dQ is taken linear in time between its
+values at the start and the end of the step::
+
+    x[k+1] = Phi x[k] + Gamma_u u[k] + (Gamma0 - Gamma1) dQ[k] + Gamma1 dQ[k+1]
+
+(Phi = e^{Ah}, Gamma0, Gamma1 the zero- and first-order-hold integrals of :func:`discretise_foh`). The end
+value dQ[k+1] = dQ(x[k+1]) makes the step implicit; it depends only on the 4 n_w wheelset coordinates and
+rates z = S x, so each step solves the 16-unknown system z = S x_pred + S Gamma1 dQ(z) by Newton's method
+with a finite-difference Jacobian (block-diagonal over the wheelsets, one batched evaluation).
+
+Properties:
+
+- with the linear contact dQ = 0 and the step is the exact discretisation of the linear model, the same as
+  :class:`vehicle_fmu.time_domain.VehicleSimulator` (to rounding: agreement to 1e-12 relative is tested);
+- second order in h where dQ is smooth; in the stiff limit (the creep damping of A much larger than the
+  true, saturated damping) the scheme reduces to implicit Euler on the slow part and stays stable at any h
+  (no small-step explicit loop); flange contact makes dQ only continuous, which lowers the observed order
+  near flange impacts (the step-size convergence is shown in tests/test_nonlinear.py).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bogie_core.errors import InstabilityError, ModelError, ParameterError
+
+from .contact import WheelsetContact, linear_wheelset_forces
+from .state_space import discretise_foh, force_input_matrix, state_matrix
+
+NEWTON_TOLERANCE = 1e-10   # relative residual of the wheelset coordinates at which Newton stops [-]
+NEWTON_MAX_ITERATIONS = 25
+
+
+class ContactCorrection:
+    """dQ = Q_nonlinear - Q_linear on each wheelset, and its block-diagonal Jacobian.
+
+    Parameters
+    ----------
+    contact : WheelsetContact
+        The nonlinear contact.
+    conicity : float
+        The linear model's conicity lambda [-] (the small-amplitude conicity of ``contact``).
+    speed : float
+        v [m/s], > 0.
+    """
+
+    def __init__(self, contact: WheelsetContact, conicity: float, speed: float):
+        self.contact = contact
+        self.params = contact.params
+        self.conicity = float(conicity)
+        self.speed = float(speed)
+
+    def __call__(self, Z, curvature, alignment):
+        """(dF_y, dM_z) [N, N*m] for Z = (y, psi, y', psi') of each wheelset.
+
+        Parameters
+        ----------
+        Z : ndarray (4, n_w) or (4, n_w, k)
+            Wheelset lateral displacement (from its local frame) [m], yaw [rad] and their rates.
+        curvature, alignment : ndarray (n_w,)
+            Track curvature [1/m] and alignment (track-centre offset) [m] at each wheelset.
+        """
+        if Z.ndim == 3:
+            curvature, alignment = curvature[:, None], alignment[:, None]
+        y_rel = Z[0] - alignment
+        fy, mz = self.contact.generalised_forces(y_rel, Z[1], Z[2], Z[3], self.speed, curvature)
+        ly, lm = linear_wheelset_forces(self.params, self.conicity, y_rel, Z[1], Z[2], Z[3], self.speed, curvature)
+        return np.stack((fy - ly, mz - lm))
+
+    def steps(self) -> np.ndarray:
+        """Finite-difference steps for y [m], psi [rad], y' [m/s], psi' [rad/s]."""
+        v = self.speed
+        return np.array([1e-8, 1e-8, 1e-8 * v, 1e-8 * v / self.params.a0])
+
+    def value_and_jacobian(self, Z, curvature, alignment):
+        """dQ (2, n_w) and d(dQ)/dZ (2, 4, n_w) (forward differences, one batched evaluation)."""
+        d = self.steps()
+        nw = Z.shape[1]
+        batch = np.repeat(Z[:, :, None], 5, axis=2)  # (4, n_w, 5): column 0 the point, j+1 perturbs row j
+        batch[np.arange(4), :, np.arange(1, 5)] += d[:, None]
+        F = self(batch, curvature, alignment)  # (2, n_w, 5)
+        J = (F[:, :, 1:] - F[:, :, :1]) / d[None, None, :]  # (2, n_w, 4)
+        return F[:, :, 0], np.transpose(J, (0, 2, 1)).reshape(2, 4, nw)
+
+
+class ImplicitContactStepper:
+    """The implicit correction step for one (A, h) configuration (see the module docstring).
+
+    Parameters
+    ----------
+    A : ndarray (2n, 2n)
+        Linear state matrix.
+    force_input : ndarray (2n, n)
+        State rates per unit generalised force (:func:`vehicle_fmu.state_space.force_input_matrix`).
+    h : float
+        Step [s].
+    wheelset_dofs : sequence of (int, int)
+        (y, psi) coordinate index of each wheelset.
+    """
+
+    def __init__(self, A, force_input, h, wheelset_dofs):
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ParameterError(f"step size must be > 0 s, got {h!r}")
+        n = A.shape[0] // 2
+        iy = np.array([w[0] for w in wheelset_dofs])
+        ipsi = np.array([w[1] for w in wheelset_dofs])
+        self.n_wheelsets = len(iy)
+        self.iy, self.ipsi = iy, ipsi
+        self.z_index = np.concatenate((iy, ipsi, n + iy, n + ipsi))  # Z rows y, psi, y', psi'
+        Bc = force_input[:, np.concatenate((iy, ipsi))]  # columns: F_y of each wheelset, then M_z
+        self.Phi, G0, G1 = discretise_foh(A, Bc, h)
+        self.G_start = G0 - G1   # weight of dQ[k]
+        self.G_end = G1          # weight of dQ[k+1]
+        self.S_G_end = G1[self.z_index]  # (4 n_w, 2 n_w)
+        self.h = float(h)
+        # where the (2, 4, n_w) block Jacobian goes in the full (2 n_w, 4 n_w) one
+        i, j, w = np.meshgrid(np.arange(2), np.arange(4), np.arange(self.n_wheelsets), indexing="ij")
+        self._j_rows, self._j_cols = (i * self.n_wheelsets + w).reshape(-1), (j * self.n_wheelsets + w).reshape(-1)
+        self._Jfull = np.zeros((2 * self.n_wheelsets, 4 * self.n_wheelsets))
+        self._eye = np.eye(4 * self.n_wheelsets)
+
+    def step(self, x_linear, dQ_start, correction: ContactCorrection, curvature, alignment, dQ_guess=None):
+        """Complete a step: x_linear is Phi x[k] + (linear input terms); returns (x[k+1], dQ[k+1]).
+
+        Newton's method on r(z) = z - S x_pred - S Gamma1 dQ(z); each iteration evaluates dQ and its
+        Jacobian in one batched call; it stops when |r| <= :data:`NEWTON_TOLERANCE` times the scale of z
+        (1 mm, 1 mrad and their rates at speed v as floors).
+
+        Parameters
+        ----------
+        dQ_guess : ndarray (2, n_w), optional
+            First guess of dQ[k+1] (e.g. extrapolated from the last two steps); default dQ[k].
+
+        Raises
+        ------
+        ModelError
+            Newton's method does not converge.
+        """
+        nw = self.n_wheelsets
+        x_pred = x_linear + self.G_start @ dQ_start.reshape(-1)
+        z_pred = x_pred[self.z_index]
+        guess = dQ_start if dQ_guess is None else dQ_guess
+        z = z_pred + self.S_G_end @ guess.reshape(-1)
+        scale = np.abs(z) + np.repeat(correction.steps() * 1e5, nw)
+        SG = self.S_G_end
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
+            r = z - z_pred - SG @ F.reshape(-1)
+            if np.max(np.abs(r) / scale) <= NEWTON_TOLERANCE:
+                break
+            self._Jfull[self._j_rows, self._j_cols] = J.reshape(-1)
+            z = z - np.linalg.solve(self._eye - SG @ self._Jfull, r)
+        else:
+            raise ModelError(f"the implicit contact step did not converge in {NEWTON_MAX_ITERATIONS} Newton "
+                             f"iterations (h = {self.h:g} s, speed {correction.speed:g} m/s); try a smaller step")
+        return x_pred + self.G_end @ F.reshape(-1), F
+
+
+class NonlinearVehicleIntegrator:
+    """The 17-DOF vehicle with nonlinear contact on a straight or uniformly curved track (analysis use).
+
+    Equations: the linear model of :mod:`vehicle_fmu.assembly` in one joint-B state (levers condensed or
+    held as in ``model``), with a constant generalised force ``force`` (e.g. the curve terms
+    -E qbar + F_creep + F_cant of :mod:`vehicle_fmu.forcing`), plus the contact correction of
+    :class:`ContactCorrection`. Method: :class:`ImplicitContactStepper` (module docstring). Time is
+    t0 + n h.
+
+    Parameters
+    ----------
+    model : VehicleModel
+    speed : float
+        v [m/s], > 0.
+    conicity : float
+        Small-amplitude conicity lambda [-] of the linear part (that of ``contact``).
+    contact : WheelsetContact
+    h : float
+        Step [s].
+    force : ndarray (17,), optional
+        Constant generalised force [N, N*m], held.
+    wheelset_curvature : ndarray (4,) or float
+        Curvature at each wheelset [1/m] (the contact's curvature creepage; the linear curving creep force
+        -2 a0^2 f11 kappa must be in ``force``).
+    divergence_limit : float
+        |wheelset lateral displacement| beyond which the run stops as diverging [m].
+    wheelset_dofs : sequence of (int, int), optional
+        (y, psi) coordinate index of each wheelset; default the vehicle's four. With it, ``model`` may be
+        any linear rail system with ``M``, ``C``, ``E``, ``G0`` and ``N(conicity)``
+        (e.g. :class:`vehicle_fmu.assembly.LinearRailSystem`, one wheelset on springs).
+    """
+
+    def __init__(self, model, speed, conicity, contact: WheelsetContact, h, force=None, wheelset_curvature=0.0,
+                 divergence_limit=0.1, wheelset_dofs=None):
+        problems = []
+        for name, value in (("speed", speed), ("conicity", conicity), ("h", h)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                problems.append(f"{name} must be > 0, got {value!r}")
+        if problems:
+            raise ParameterError(problems)
+        self.model = model
+        self.speed = float(speed)
+        self.h = float(h)
+        A = state_matrix(model, speed, conicity)
+        Bf = force_input_matrix(model)
+        n = model.M.shape[0]
+        dofs = [(2 * i, 2 * i + 1) for i in range(4)] if wheelset_dofs is None else list(wheelset_dofs)
+        self.stepper = ImplicitContactStepper(A, Bf, h, dofs)
+        self.correction = ContactCorrection(contact, conicity, speed)
+        F = np.zeros(n) if force is None else np.asarray(force, float)
+        if F.shape != (n,):
+            raise ParameterError(f"force must have shape ({n},), got {F.shape}")
+        # constant force: its exact (zero-order-hold) contribution over one step
+        self._force_step = discretise_foh(A, Bf, h)[1] @ F
+        nw = len(dofs)
+        self.curvature = np.broadcast_to(np.asarray(wheelset_curvature, float), (nw,)).copy()
+        self.alignment = np.zeros(nw)
+        self.divergence_limit = float(divergence_limit)
+        self.x = np.zeros(2 * n)
+        self._dQ = self._dQ_previous = None
+        self.steps_taken = 0
+
+    @property
+    def time(self) -> float:
+        """Time since the start or the last :meth:`set_state`, steps_taken * h [s]."""
+        return self.steps_taken * self.h
+
+    def set_state(self, x):
+        """Set the state [q, q'] (34,) [m, rad, m/s, rad/s] (time restarts at 0)."""
+        self.x = np.array(x, dtype=float)
+        self._dQ = self._dQ_previous = None
+        self.steps_taken = 0
+
+    def _wheelset_z(self, x):
+        return x[self.stepper.z_index].reshape(4, -1)
+
+    def step(self):
+        """Advance one step of h."""
+        if self._dQ is None:
+            self._dQ = self.correction(self._wheelset_z(self.x), self.curvature, self.alignment)
+        x_lin = self.stepper.Phi @ self.x + self._force_step
+        guess = None if self._dQ_previous is None else 2.0 * self._dQ - self._dQ_previous
+        self._dQ_previous = self._dQ
+        self.x, self._dQ = self.stepper.step(x_lin, self._dQ, self.correction, self.curvature, self.alignment,
+                                             guess)
+        self.steps_taken += 1
+        if not np.abs(self.x[self.stepper.iy]).max() <= self.divergence_limit:
+            raise InstabilityError(f"wheelset lateral displacement beyond {self.divergence_limit:g} m at "
+                                   f"{self.speed:g} m/s")
+
+    def run(self, n_steps: int, record_every: int = 1) -> np.ndarray:
+        """Take ``n_steps`` steps; return the states after every ``record_every``-th step, (m, 34).
+
+        Row j is the state at t = (j + 1) * record_every * h after the start of this call.
+        """
+        out = np.empty((n_steps // record_every, self.x.size))
+        j = 0
+        for k in range(1, n_steps + 1):
+            self.step()
+            if k % record_every == 0:
+                out[j] = self.x
+                j += 1
+        return out
+
+    def contact_forces(self, x=None):
+        """The contact quantities (:class:`vehicle_fmu.contact.WheelsetContactForces`) at state x."""
+        x = self.x if x is None else np.asarray(x, float)
+        Z = self._wheelset_z(x)
+        return self.correction.contact.forces(Z[0] - self.alignment, Z[1], Z[2], Z[3], self.speed, self.curvature)
+
+
+__all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NEWTON_TOLERANCE"]
