@@ -41,6 +41,7 @@ from .state_space import discretise_foh, force_input_matrix, state_matrix
 
 NEWTON_TOLERANCE = 1e-10   # relative residual of the wheelset coordinates at which Newton stops [-]
 NEWTON_MAX_ITERATIONS = 25
+RELINEARISE_TOLERANCE = 0.1  # relative Jacobian change that triggers a new linearisation [-]
 
 
 class ContactCorrection:
@@ -84,6 +85,19 @@ class ContactCorrection:
         v = self.speed
         return np.array([1e-8, 1e-8, 1e-8 * v, 1e-8 * v / self.params.a0])
 
+    def jacobian_scales(self) -> np.ndarray:
+        """Typical size of each entry of d(dQ)/dZ, shape (2, 4) (rows F_y, M_z; columns y, psi, y', psi').
+
+        The flange stiffness and the linear model's creep coefficients (Li, thesis, Eq. 2-13):
+        F_y: k_f, 2 f22, 2 f22 / v, 2 a0 f22 / v; M_z: 2 a0 f11 lambda / r0, 2 a0 f11, 2 a0 f11 / v,
+        2 a0^2 f11 / v.
+        """
+        p, v = self.params, self.speed
+        kf = self.contact.contact.flange_stiffness
+        return np.array([[kf, 2 * p.f22, 2 * p.f22 / v, 2 * p.a0 * p.f22 / v],
+                         [2 * p.a0 * p.f11 * self.conicity / p.r0, 2 * p.a0 * p.f11, 2 * p.a0 * p.f11 / v,
+                          2 * p.a0 ** 2 * p.f11 / v]])
+
     def value_and_jacobian(self, Z, curvature, alignment):
         """dQ (2, n_w) and d(dQ)/dZ (2, 4, n_w) (forward differences, one batched evaluation)."""
         d = self.steps()
@@ -96,7 +110,19 @@ class ContactCorrection:
 
 
 class ImplicitContactStepper:
-    """The implicit correction step for one (A, h) configuration (see the module docstring).
+    """One step of the implicit exponential integrator (see the module docstring).
+
+    The system x' = A x + B_u u + B_c dQ(z), z = S x, is integrated as::
+
+        x' = A_ref x + B_u u + B_c g(z),   A_ref = A + B_c J_ref S,   g(z) = dQ(z) - J_ref z
+
+    exactly the same equations for any J_ref. J_ref = 0 is the plain scheme; with a
+    ``relinearise_tolerance`` J_ref follows the contact's Jacobian: whenever the Jacobian at the end of a step
+    differs from J_ref by more than the tolerance (relative to :meth:`ContactCorrection.jacobian_scales`) it
+    becomes the new J_ref and the step matrices are recomputed (one matrix exponential). The stiff part of
+    the contact (flange spring, creep damping reduced by saturation at low speed) is then in the exactly
+    integrated part and g stays slowly varying, so the implicit first-order hold is accurate to second
+    order instead of degrading to implicit Euler.
 
     Parameters
     ----------
@@ -108,38 +134,66 @@ class ImplicitContactStepper:
         Step [s].
     wheelset_dofs : sequence of (int, int)
         (y, psi) coordinate index of each wheelset.
+    input_matrix : ndarray (2n, m), optional
+        B_u of the inputs u, held over each step (zero-order hold); default none.
+    relinearise_tolerance : float or None
+        See above; None keeps J_ref = 0.
     """
 
-    def __init__(self, A, force_input, h, wheelset_dofs):
+    def __init__(self, A, force_input, h, wheelset_dofs, input_matrix=None, relinearise_tolerance=None):
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise ParameterError(f"step size must be > 0 s, got {h!r}")
         n = A.shape[0] // 2
         iy = np.array([w[0] for w in wheelset_dofs])
         ipsi = np.array([w[1] for w in wheelset_dofs])
-        self.n_wheelsets = len(iy)
+        nw = len(iy)
+        self.n_wheelsets = nw
         self.iy, self.ipsi = iy, ipsi
         self.z_index = np.concatenate((iy, ipsi, n + iy, n + ipsi))  # Z rows y, psi, y', psi'
-        Bc = force_input[:, np.concatenate((iy, ipsi))]  # columns: F_y of each wheelset, then M_z
-        self.Phi, G0, G1 = discretise_foh(A, Bc, h)
-        self.G_start = G0 - G1   # weight of dQ[k]
-        self.G_end = G1          # weight of dQ[k+1]
-        self.S_G_end = G1[self.z_index]  # (4 n_w, 2 n_w)
+        self.A = np.asarray(A, float)
+        self.Bc = force_input[:, np.concatenate((iy, ipsi))]  # columns: F_y of each wheelset, then M_z
+        self.Bu = np.zeros((2 * n, 0)) if input_matrix is None else np.asarray(input_matrix, float)
         self.h = float(h)
+        self.relinearise_tolerance = relinearise_tolerance
         # where the (2, 4, n_w) block Jacobian goes in the full (2 n_w, 4 n_w) one
-        i, j, w = np.meshgrid(np.arange(2), np.arange(4), np.arange(self.n_wheelsets), indexing="ij")
-        self._j_rows, self._j_cols = (i * self.n_wheelsets + w).reshape(-1), (j * self.n_wheelsets + w).reshape(-1)
-        self._Jfull = np.zeros((2 * self.n_wheelsets, 4 * self.n_wheelsets))
-        self._eye = np.eye(4 * self.n_wheelsets)
+        i, j, w = np.meshgrid(np.arange(2), np.arange(4), np.arange(nw), indexing="ij")
+        self._j_rows, self._j_cols = (i * nw + w).reshape(-1), (j * nw + w).reshape(-1)
+        self._eye = np.eye(4 * nw)
+        self.J_ref = np.zeros((2, 4, nw))
+        self.relinearisations = 0
+        self._discretise()
 
-    def step(self, x_linear, dQ_start, correction: ContactCorrection, curvature, alignment, dQ_guess=None):
-        """Complete a step: x_linear is Phi x[k] + (linear input terms); returns (x[k+1], dQ[k+1]).
+    def _full(self, J):
+        out = np.zeros((2 * self.n_wheelsets, 4 * self.n_wheelsets))
+        out[self._j_rows, self._j_cols] = J.reshape(-1)
+        return out
 
-        Newton's method on r(z) = z - S x_pred - S Gamma1 dQ(z); each iteration evaluates dQ and its
-        Jacobian in one batched call; it stops when |r| <= :data:`NEWTON_TOLERANCE` times the scale of z
-        (1 mm, 1 mrad and their rates at speed v as floors).
+    def _discretise(self):
+        Jf = self._full(self.J_ref)
+        A_ref = self.A.copy()
+        A_ref[:, self.z_index] += self.Bc @ Jf
+        m = self.Bc.shape[1]
+        Phi, G0, G1 = discretise_foh(A_ref, np.hstack((self.Bc, self.Bu)), self.h)
+        self.Phi = Phi
+        self.Gamma_u = G0[:, m:]           # zero-order hold of the inputs
+        self.G_start = G0[:, :m] - G1[:, :m]   # weight of g[k]
+        self.G_end = G1[:, :m]                 # weight of g[k+1]
+        self.S_G_end = self.G_end[self.z_index]
+        self._Jref_full = Jf
+
+    def step(self, x, u, dQ_start, correction: ContactCorrection, curvature, alignment, dQ_guess=None):
+        """Advance x[k] -> x[k+1] with inputs u held; returns (x[k+1], dQ[k+1]).
+
+        Newton's method on r(z) = z - S x_pred - S Gamma1 g(z); each iteration evaluates dQ and its
+        Jacobian in one batched call, with backtracking; it stops when |r| <= :data:`NEWTON_TOLERANCE` times
+        the scale of z (1 mm, 1 mrad and their rates at speed v as floors).
 
         Parameters
         ----------
+        x : ndarray (2n,)
+        u : ndarray (m,) or None
+        dQ_start : ndarray (2, n_w)
+            dQ at x[k] and the inputs of this step.
         dQ_guess : ndarray (2, n_w), optional
             First guess of dQ[k+1] (e.g. extrapolated from the last two steps); default dQ[k].
 
@@ -149,23 +203,49 @@ class ImplicitContactStepper:
             Newton's method does not converge.
         """
         nw = self.n_wheelsets
-        x_pred = x_linear + self.G_start @ dQ_start.reshape(-1)
+        Jr = self._Jref_full
+        z_k = x[self.z_index]
+        x_pred = self.Phi @ x + self.G_start @ (dQ_start.reshape(-1) - Jr @ z_k)
+        if u is not None and self.Gamma_u.shape[1]:
+            x_pred += self.Gamma_u @ u
         z_pred = x_pred[self.z_index]
         guess = dQ_start if dQ_guess is None else dQ_guess
-        z = z_pred + self.S_G_end @ guess.reshape(-1)
-        scale = np.abs(z) + np.repeat(correction.steps() * 1e5, nw)
         SG = self.S_G_end
-        for _ in range(NEWTON_MAX_ITERATIONS):
+        # first guess: g[k+1] from the guessed dQ with z from the prediction
+        z = z_pred + SG @ (guess.reshape(-1) - Jr @ z_pred)
+        scale = np.abs(z) + np.repeat(correction.steps() * 1e5, nw)
+
+        def residual(z):
             F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
-            r = z - z_pred - SG @ F.reshape(-1)
-            if np.max(np.abs(r) / scale) <= NEWTON_TOLERANCE:
+            r = z - z_pred - SG @ (F.reshape(-1) - Jr @ z)
+            return F, J, r, np.max(np.abs(r) / scale)
+
+        F, J, r, norm = residual(z)
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            if norm <= NEWTON_TOLERANCE:
                 break
-            self._Jfull[self._j_rows, self._j_cols] = J.reshape(-1)
-            z = z - np.linalg.solve(self._eye - SG @ self._Jfull, r)
+            dz = np.linalg.solve(self._eye - SG @ (self._full(J) - Jr), r)
+            # backtracking: the flange's kink and the creep saturation can make a full step overshoot
+            t = 1.0
+            for _ in range(8):
+                z_try = z - t * dz
+                trial = residual(z_try)
+                if trial[3] < norm:
+                    break
+                t *= 0.5
+            z = z_try
+            F, J, r, norm = trial
         else:
             raise ModelError(f"the implicit contact step did not converge in {NEWTON_MAX_ITERATIONS} Newton "
                              f"iterations (h = {self.h:g} s, speed {correction.speed:g} m/s); try a smaller step")
-        return x_pred + self.G_end @ F.reshape(-1), F
+        x_new = x_pred + self.G_end @ (F.reshape(-1) - Jr @ z)
+        if self.relinearise_tolerance is not None:
+            s = correction.jacobian_scales()[:, :, None]
+            if np.max(np.abs(J - self.J_ref) / s) > self.relinearise_tolerance:
+                self.J_ref = J.copy()
+                self.relinearisations += 1
+                self._discretise()
+        return x_new, F
 
 
 class NonlinearVehicleIntegrator:
@@ -198,10 +278,12 @@ class NonlinearVehicleIntegrator:
         (y, psi) coordinate index of each wheelset; default the vehicle's four. With it, ``model`` may be
         any linear rail system with ``M``, ``C``, ``E``, ``G0`` and ``N(conicity)``
         (e.g. :class:`vehicle_fmu.assembly.LinearRailSystem`, one wheelset on springs).
+    relinearise_tolerance : float or None
+        Of :class:`ImplicitContactStepper` (default :data:`RELINEARISE_TOLERANCE`; None: never).
     """
 
     def __init__(self, model, speed, conicity, contact: WheelsetContact, h, force=None, wheelset_curvature=0.0,
-                 divergence_limit=0.1, wheelset_dofs=None):
+                 divergence_limit=0.1, wheelset_dofs=None, relinearise_tolerance=RELINEARISE_TOLERANCE):
         problems = []
         for name, value in (("speed", speed), ("conicity", conicity), ("h", h)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -215,13 +297,14 @@ class NonlinearVehicleIntegrator:
         Bf = force_input_matrix(model)
         n = model.M.shape[0]
         dofs = [(2 * i, 2 * i + 1) for i in range(4)] if wheelset_dofs is None else list(wheelset_dofs)
-        self.stepper = ImplicitContactStepper(A, Bf, h, dofs)
-        self.correction = ContactCorrection(contact, conicity, speed)
         F = np.zeros(n) if force is None else np.asarray(force, float)
         if F.shape != (n,):
             raise ParameterError(f"force must have shape ({n},), got {F.shape}")
-        # constant force: its exact (zero-order-hold) contribution over one step
-        self._force_step = discretise_foh(A, Bf, h)[1] @ F
+        self._force = F
+        # the constant force enters as one held input column
+        self.stepper = ImplicitContactStepper(A, Bf, h, dofs, input_matrix=(Bf @ F)[:, None],
+                                              relinearise_tolerance=relinearise_tolerance)
+        self.correction = ContactCorrection(contact, conicity, speed)
         nw = len(dofs)
         self.curvature = np.broadcast_to(np.asarray(wheelset_curvature, float), (nw,)).copy()
         self.alignment = np.zeros(nw)
@@ -235,12 +318,6 @@ class NonlinearVehicleIntegrator:
         """Time since the start or the last :meth:`set_state`, steps_taken * h [s]."""
         return self.steps_taken * self.h
 
-    def set_state(self, x):
-        """Set the state [q, q'] (34,) [m, rad, m/s, rad/s] (time restarts at 0)."""
-        self.x = np.array(x, dtype=float)
-        self._dQ = self._dQ_previous = None
-        self.steps_taken = 0
-
     def _wheelset_z(self, x):
         return x[self.stepper.z_index].reshape(4, -1)
 
@@ -248,15 +325,22 @@ class NonlinearVehicleIntegrator:
         """Advance one step of h."""
         if self._dQ is None:
             self._dQ = self.correction(self._wheelset_z(self.x), self.curvature, self.alignment)
-        x_lin = self.stepper.Phi @ self.x + self._force_step
         guess = None if self._dQ_previous is None else 2.0 * self._dQ - self._dQ_previous
         self._dQ_previous = self._dQ
-        self.x, self._dQ = self.stepper.step(x_lin, self._dQ, self.correction, self.curvature, self.alignment,
-                                             guess)
+        self.x, self._dQ = self.stepper.step(self.x, self._ONE, self._dQ, self.correction, self.curvature,
+                                             self.alignment, guess)
         self.steps_taken += 1
         if not np.abs(self.x[self.stepper.iy]).max() <= self.divergence_limit:
             raise InstabilityError(f"wheelset lateral displacement beyond {self.divergence_limit:g} m at "
                                    f"{self.speed:g} m/s")
+
+    _ONE = np.ones(1)
+
+    def set_state(self, x):
+        """Set the state [q, q'] (34,) [m, rad, m/s, rad/s] (time restarts at 0)."""
+        self.x = np.array(x, dtype=float)
+        self._dQ = self._dQ_previous = None
+        self.steps_taken = 0
 
     def run(self, n_steps: int, record_every: int = 1) -> np.ndarray:
         """Take ``n_steps`` steps; return the states after every ``record_every``-th step, (m, 34).

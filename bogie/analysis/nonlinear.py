@@ -227,11 +227,14 @@ class HuntingStage:
     converged_amplitude : float
         The extrapolated amplitude [m].
     frequency : float
-        Oscillation frequency over the last window from zero crossings [Hz] (0 without oscillation).
+        Oscillation frequency of the monitored wheelset over the last window (:func:`oscillation_frequency`)
+        [Hz] (0 without oscillation).
     persists : bool
         converged_amplitude >= the amplitude floor.
     max_flange_force : float
         Largest flange force of any wheelset over the last window [N].
+    wheelset_amplitudes : ndarray (4,)
+        Largest |y| of each wheelset over the last window [m].
     """
 
     speed: float
@@ -240,6 +243,7 @@ class HuntingStage:
     frequency: float
     persists: bool
     max_flange_force: float
+    wheelset_amplitudes: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
 
 
 def converged_amplitude(a1: float, a2: float, a3: float) -> float:
@@ -254,7 +258,9 @@ def converged_amplitude(a1: float, a2: float, a3: float) -> float:
 
 
 def _stage(model, speed, conicity, contact_model, x0, duration, window, h, wheelset, floor):
-    it = NonlinearVehicleIntegrator(model, speed, conicity, contact_model, h)
+    # plain scheme (no re-linearisation): at hunting speeds the creep damping is not stiff against h and the
+    # flange oscillation is resolved; second order there (tests/test_nonlinear.py)
+    it = NonlinearVehicleIntegrator(model, speed, conicity, contact_model, h, relinearise_tolerance=None)
     it.set_state(x0)
     n = int(round(duration / h))
     nw = int(round(window / h))
@@ -266,14 +272,27 @@ def _stage(model, speed, conicity, contact_model, x0, duration, window, h, wheel
         return HuntingStage(speed, math.inf, math.inf, 0.0, True, math.inf), None
     y = X[:, 2 * (wheelset - 1)]
     a1, a2, a3 = (float(np.abs(y[n - k * nw:n - (k - 1) * nw]).max()) for k in (3, 2, 1))
-    last = y[-nw:]
-    centred = last - last.mean()
-    crossings = np.count_nonzero(np.signbit(centred[1:]) != np.signbit(centred[:-1]))
-    freq = 0.5 * crossings / window if a3 > 0 else 0.0
+    freq = oscillation_frequency(y[-nw:], h)
     over = np.abs(X[-nw:, 0:8:2]) - model.params.flange_clearance
     fmax = float(contact_model.contact.flange_stiffness * max(over.max(), 0.0)) if contact_model.flange else 0.0
     a_inf = converged_amplitude(a1, a2, a3)
-    return HuntingStage(float(speed), a3, a_inf, float(freq), bool(a_inf >= floor), fmax), X[-1].copy()
+    amps = np.abs(X[-nw:, 0:8:2]).max(axis=0)
+    return HuntingStage(float(speed), a3, a_inf, float(freq), bool(a_inf >= floor), fmax, amps), X[-1].copy()
+
+
+def oscillation_frequency(signal, h: float) -> float:
+    """Frequency of an oscillating signal sampled every h [s], from its mean crossings [Hz].
+
+    The upward crossing times are interpolated linearly between samples; the frequency is the number of
+    periods between the first and the last upward crossing over the time between them (0 with fewer than
+    two upward crossings).
+    """
+    c = np.asarray(signal, float) - np.mean(signal)
+    k = np.flatnonzero((c[:-1] < 0) & (c[1:] >= 0))
+    if len(k) < 2:
+        return 0.0
+    t = (k + c[k] / (c[k] - c[k + 1])) * h
+    return (len(t) - 1) / (t[-1] - t[0])
 
 
 def hunting_amplitude(model, speed: float, conicity: float, contact: ContactParameters | None = None,
@@ -466,5 +485,5 @@ def plot_bifurcation(results, path, title=""):
     return path
 
 
-__all__ = ["BifurcationResult", "HuntingStage", "converged_amplitude", "NonlinearCurvingResult", "hunting_amplitude",
+__all__ = ["BifurcationResult", "HuntingStage", "converged_amplitude", "oscillation_frequency", "NonlinearCurvingResult", "hunting_amplitude",
            "initial_disturbance", "nonlinear_critical_speed", "nonlinear_steady_curving", "plot_bifurcation"]

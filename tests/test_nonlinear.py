@@ -1,0 +1,351 @@
+"""Fast tests of the nonlinear wheel-rail contact and its time integration (issue 12).
+
+Each test states its tolerance and source: a closed form, the contact law's published definition, the
+issue's requirement, or the linear model of the thesis that the nonlinear one must reduce to.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from bogie.analysis.nonlinear import (
+    converged_amplitude,
+    hunting_amplitude,
+    oscillation_frequency,
+    initial_disturbance,
+    nonlinear_steady_curving,
+)
+from bogie_core.errors import ParameterError
+from vehicle_fmu.assembly import LinearRailSystem, build_vehicle
+from vehicle_fmu.contact import (
+    ContactParameters,
+    LinearGeometry,
+    ParametricTread,
+    TabulatedGeometry,
+    WheelsetContact,
+    equivalent_conicity,
+    linear_contact,
+    linear_wheelset_forces,
+    nadal_limit,
+    nonlinear_contact,
+    pure_rolling_radius,
+    saturated_creep_forces,
+    shen_hedrick_elkins_factor,
+    static_wheel_load,
+)
+from vehicle_fmu.forcing import cant_deficiency_force, curvature_creep_force, uniform_curve_frames
+from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator
+from vehicle_fmu.parameters import vehicle_parameters
+from vehicle_fmu.state_space import state_matrix
+from vehicle_fmu.time_domain import FREE, TrackInputs, VehicleSimulator
+
+KMH = 1 / 3.6
+CONV = vehicle_parameters("conventional")
+LAM = 0.1
+
+
+def curve_force(model, radius, cant_deficiency=0.0):
+    p = model.params
+    return (-model.E @ uniform_curve_frames(p, 1 / radius) + curvature_creep_force(p, 1 / radius)
+            + cant_deficiency_force(p, cant_deficiency))
+
+
+# ------------------------------------------------------------------------------------------ geometry
+
+def test_equivalent_conicity_rises_from_the_linear_value():
+    # harmonic balance of Delta r = 2 lambda y + c y^3 gives lambda_eq = lambda + 3 c A^2 / 8 exactly
+    # (first-harmonic Fourier coefficient of sin^3 = 3/4); small amplitudes give the linear model's lambda;
+    # at A = y_f the documented rise (2 x lambda). Tolerance 1e-12: trapezoidal rule on a periodic trigonometric
+    # polynomial is exact to rounding.
+    tread = ParametricTread(LAM, CONV.flange_clearance, CONV.a0, rise=2.0, exponent=3.0)
+    A = np.array([1e-6, 1e-3, 2.5e-3, 5e-3])
+    lam_eq = equivalent_conicity(tread, A)
+    np.testing.assert_allclose(lam_eq, LAM + 3 * tread.coefficient * A ** 2 / 8, rtol=1e-12)
+    assert lam_eq[0] == pytest.approx(LAM, rel=1e-7)  # 3 c A^2 / 8 = 4e-9 at 1 um
+    assert lam_eq[-1] == pytest.approx(2 * LAM, rel=1e-12)
+    assert np.all(np.diff(equivalent_conicity(tread, np.linspace(1e-4, 8e-3, 40))) > 0)
+    # a general exponent: the rise at y_f is still the documented one (Wallis integral, rel. 1e-9)
+    assert equivalent_conicity(ParametricTread(LAM, 5e-3, 0.72, 3.0, 4.5), [5e-3])[0] == pytest.approx(0.3, 1e-9)
+    # the linear geometry's equivalent conicity is lambda at every amplitude
+    np.testing.assert_allclose(equivalent_conicity(LinearGeometry(LAM, 0.72), A), LAM, rtol=1e-12)
+
+
+def test_tread_is_smooth_at_the_centre_and_the_tabulated_form_reproduces_it():
+    tread = ParametricTread(LAM, 5e-3, 0.72)
+    y = np.linspace(-12e-3, 12e-3, 2401)
+    # slopes at y = 0: d(Delta r)/dy = 2 lambda, d(tan dL - tan dR)/dy = 0 (the thesis's conical wheelset)
+    e = 1e-7
+    assert (tread.rolling_radius_difference(e) - tread.rolling_radius_difference(-e)) / (2 * e) == \
+        pytest.approx(2 * LAM, rel=1e-6)
+    assert tread.contact_angle_difference(e) / e == pytest.approx(3 * tread.coefficient * e, rel=1e-9)  # -> 0
+    # the closed-form differences equal rho(y) - rho(-y), rho'(y) - rho'(-y) (rel. 1e-12, rounding)
+    np.testing.assert_allclose(tread.rolling_radius_difference(y),
+                               tread.rolling_radius_increase(y) - tread.rolling_radius_increase(-y), atol=1e-15)
+    np.testing.assert_allclose(tread.contact_angle_difference(y),
+                               tread.contact_angle_tangent(y) - tread.contact_angle_tangent(-y), atol=1e-12)
+    table = TabulatedGeometry(y, tread.rolling_radius_difference(y), tread.contact_angle_difference(y), 0.72)
+    # a 10 um table: linear interpolation error of a cubic ~ c h^2 |y| / 8, far below 1e-4 relative
+    np.testing.assert_allclose(equivalent_conicity(table, [1e-3, 4e-3, 8e-3]),
+                               equivalent_conicity(tread, [1e-3, 4e-3, 8e-3]), rtol=1e-4)
+    assert table.conicity == pytest.approx(LAM, rel=1e-3)
+    with pytest.raises(ParameterError, match="strictly increasing"):
+        TabulatedGeometry(y[::-1], y, y, 0.72)
+
+
+def test_pure_rolling_radius_of_the_tread():
+    # Li, thesis, Eq. (3-9) with Delta r(y_f) / 2 = lambda y_f + c y_f^3 / 2 in place of lambda y_f
+    tread = nonlinear_contact(CONV, LAM).geometry
+    yf = CONV.flange_clearance
+    expected = CONV.a0 * CONV.r0 / (LAM * yf + tread.coefficient * yf ** 3 / 2)
+    assert pure_rolling_radius(tread, CONV) == pytest.approx(expected, rel=1e-12)
+    assert pure_rolling_radius(tread, CONV) > 150.0  # so R = 150 m is sharper than pure rolling (issue 12)
+
+
+# ------------------------------------------------------------------------------------------ creep
+
+def test_creep_force_tends_to_kalker_at_small_and_to_mu_q_at_large_creepage():
+    Q = static_wheel_load(CONV)
+    mu = 0.3
+    # Shen-Hedrick-Elkins (1983): F = mu Q (b - b^2/3 + b^3/27), b = F_lin / (mu Q), F = mu Q for b >= 3
+    for xi in (1e-7, 1e-6):
+        fx, fy = saturated_creep_forces(xi, 0.5 * xi, CONV.f11, CONV.f22, Q, mu)
+        beta = math.hypot(CONV.f11 * xi, CONV.f22 * 0.5 * xi) / (mu * Q)
+        assert fx == pytest.approx(-CONV.f11 * xi, rel=beta)       # Kalker's to O(beta)
+        assert fy == pytest.approx(-CONV.f22 * 0.5 * xi, rel=beta)
+    for xi in (0.02, 0.1, 1.0):
+        fx, fy = saturated_creep_forces(xi, -0.3 * xi, CONV.f11, CONV.f22, Q, mu)
+        assert math.hypot(fx, fy) == pytest.approx(mu * Q, rel=1e-12)   # saturated: exactly mu Q
+        assert fy / fx == pytest.approx(CONV.f22 * -0.3 / CONV.f11, rel=1e-12)  # direction of Kalker's force
+    # force and slope continuous at beta = 3 (the cubic's defining property), rel. 1e-6
+    b = np.array([3 - 1e-7, 3 + 1e-7])
+    force = b * shen_hedrick_elkins_factor(b)
+    assert force[0] == pytest.approx(force[1], rel=1e-6)
+    assert shen_hedrick_elkins_factor(0.0) == 1.0
+
+
+def test_nadal_limit_and_static_wheel_load():
+    # Nadal: (tan g - mu) / (1 + mu tan g); 70 deg and mu = 0.3 -> 1.3416 (4 digits, hand calculation)
+    assert nadal_limit(math.radians(70), 0.3) == pytest.approx(1.3416, abs=1e-4)
+    # Li, thesis, Table 2.2 masses: (25000 + 2*2500 + 4*1250) kg * 9.81 / 8 = 42918.75 N
+    assert static_wheel_load(CONV) == pytest.approx(42918.75, rel=1e-12)
+
+
+def test_linear_contact_is_the_thesis_model():
+    # Li, thesis, Eq. (2-13): the linear WheelsetContact equals the thesis's forces (rel. 1e-12, rounding)
+    rng = np.random.default_rng(1)
+    y, psi, yd, psid = rng.normal(0, [3e-3, 2e-3, 0.05, 0.05], size=(200, 4)).T
+    kappa = rng.normal(0, 3e-3, 200)
+    fy, mz = linear_contact(CONV, LAM).generalised_forces(y, psi, yd, psid, 30.0, kappa)
+    ly, lm = linear_wheelset_forces(CONV, LAM, y, psi, yd, psid, 30.0, kappa)
+    np.testing.assert_allclose(fy, ly, rtol=1e-12, atol=1e-12 * np.abs(ly).max())
+    np.testing.assert_allclose(mz, lm, rtol=1e-12, atol=1e-12 * np.abs(lm).max())
+
+
+def test_contact_parameters_report_every_problem():
+    with pytest.raises(ParameterError) as err:
+        WheelsetContact(CONV, LinearGeometry(LAM, 0.72), ContactParameters(friction=-1, flange_stiffness=0))
+    assert "friction" in str(err.value) and "flange_stiffness" in str(err.value)
+
+
+# ------------------------------------------------------------------------------------------ integration
+
+def test_linear_contact_reproduces_the_linear_vehicle_simulator():
+    # the nonlinear integrator with the linear contact is the exact discretisation of the linear model:
+    # it must follow VehicleSimulator (vehicle_fmu/time_domain.py) on a uniform curve from a disturbed
+    # state to 1e-12 of the response (rounding of two matrix exponentials).
+    params = vehicle_parameters("model-1-set-2")
+    model = build_vehicle(params, "free")
+    R, v, h = 600.0, 80 * KMH, 0.01
+    sim = VehicleSimulator(params, v, LAM, initial_joint_b=FREE)
+    qbar = uniform_curve_frames(params, 1 / R)
+    yaw_idx, lat_idx = [1, 3, 5, 7, 9, 12], [0, 2, 4, 6, 8, 11]
+    inputs = TrackInputs(np.full(4, 1 / R), 0.0, qbar[yaw_idx], qbar[lat_idx], np.zeros(6), np.zeros(6),
+                         np.zeros(4), np.zeros(4))
+    sim.set_inputs(inputs, [0, 0, 0, 0], [0.0] * 4)
+    x0 = initial_disturbance(params, 2e-3)
+    sim.x = x0.copy()
+    it = NonlinearVehicleIntegrator(model, v, LAM, linear_contact(params, LAM), h, force=curve_force(model, R),
+                                    wheelset_curvature=1 / R)
+    it.set_state(x0)
+    X = it.run(300)
+    ref = []
+    for _ in range(300):
+        sim.step(h)
+        ref.append(sim.x.copy())
+    ref = np.array(ref)
+    assert np.abs(X - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_small_amplitude_behaviour_equals_the_linear_model():
+    # issue 12: at small amplitude the nonlinear model is the linear one at the same lambda.
+    # (1) The contact forces' Jacobian at rest equals the linear one (central differences, rel. 1e-6), so the
+    # eigenvalues of the linearised nonlinear model are the linear model's.
+    # (2) Above the linear critical speed, runs from disturbances of 10 nm and 100 nm differ from the linear
+    # run by a share of their size that falls in proportion to the amplitude (the leading nonlinear term,
+    # Shen-Hedrick-Elkins's -beta/3, is linear in the amplitude): the share is < 1e-4 at 10 nm and 10x
+    # (5x to 20x) larger at 100 nm.
+    wc = nonlinear_contact(CONV, LAM)
+    v = 300 * KMH
+    e = np.array([1e-9, 1e-9, 1e-9 * v, 1e-9 * v])
+    for j in range(4):
+        z_p, z_m = np.zeros(4), np.zeros(4)
+        z_p[j], z_m[j] = e[j], -e[j]
+        dn = (np.array(wc.generalised_forces(*z_p, v, 0.0)) - np.array(wc.generalised_forces(*z_m, v, 0.0))) / (2 * e[j])
+        dl = (np.array(linear_wheelset_forces(CONV, LAM, *z_p, v)) - np.array(linear_wheelset_forces(CONV, LAM, *z_m, v))) / (2 * e[j])
+        np.testing.assert_allclose(dn, dl, rtol=1e-6, atol=1e-6 * np.abs(dl).max())
+    model = build_vehicle(CONV, "free")
+    assert np.linalg.eigvals(state_matrix(model, v, LAM)).real.max() > 0  # 300 km/h > 282.6 km/h critical
+    share = []
+    for amplitude in (1e-8, 1e-7):
+        x0 = initial_disturbance(CONV, amplitude)
+        runs = []
+        for contact in (wc, linear_contact(CONV, LAM)):
+            it = NonlinearVehicleIntegrator(model, v, LAM, contact, 2e-3)
+            it.set_state(x0)
+            runs.append(it.run(1000))
+        assert np.abs(runs[1][-1]).max() > 10 * amplitude  # it grew
+        share.append(np.abs(runs[0] - runs[1]).max() / np.abs(runs[1]).max())
+    assert share[0] < 1e-4
+    assert 5 < share[1] / share[0] < 20
+
+
+def single_wheelset(yaw_stiffness):
+    """One wheelset, laterally free, yawed against a radial frame by a spring [N*m/rad] (Li, Eq. 2-13)."""
+    p = CONV
+    z = np.zeros((2, 2))
+    return LinearRailSystem(M=np.diag([p.m_w, p.I_wz]), C=z.copy(), E=np.diag([0.0, yaw_stiffness]),
+                            G0=np.diag([2 * p.f22, 2 * p.a0 ** 2 * p.f11]),
+                            N0=np.array([[0.0, -2 * p.f22], [0.0, 0.0]]),
+                            N1=np.array([[0.0, 0.0], [2 * p.a0 * p.f11 / p.r0, 0.0]]))
+
+
+def test_single_wheelset_on_a_sharp_curve_reaches_the_closed_form_flange_force():
+    # A wheelset with yaw spring k_psi on a left-hand curve sharper than its pure-rolling radius
+    # a0 r0 / (lambda y_f) (conical tread, linear creep): in steady state it runs on the right flange,
+    # y = -(y_f + delta), with the flange force k_f delta balancing the lateral creep force 2 f22 psi and the
+    # yaw spring balancing the creep moment:
+    #   k_psi psi = -2 a0 f11 (a0 kappa - lambda (y_f + delta) / r0),   k_f delta + 2 f22 psi = 0
+    #   => delta = 2 a0 f11 (a0 kappa - lambda y_f / r0) / (k_psi k_f / (2 f22) + 2 a0 f11 lambda / r0).
+    # Tolerance 1e-6 relative: the residual transient after 4 s (time constants < 0.1 s).
+    p, k_psi, R, v = CONV, 20e6, 150.0, 20.0
+    kf, yf = ContactParameters().flange_stiffness, p.flange_clearance
+    assert R < p.a0 * p.r0 / (LAM * yf)
+    contact = WheelsetContact(p, LinearGeometry(LAM, p.a0), ContactParameters(), saturation=False, flange=True)
+    system = single_wheelset(k_psi)
+    force = np.array([0.0, -2 * p.a0 ** 2 * p.f11 / R])  # Li, thesis, Eq. (2-12a)
+    it = NonlinearVehicleIntegrator(system, v, LAM, contact, 2e-3, force=force, wheelset_curvature=1 / R,
+                                    wheelset_dofs=[(0, 1)])
+    it.run(2000)
+    delta = 2 * p.a0 * p.f11 * (p.a0 / R - LAM * yf / p.r0) / (k_psi * kf / (2 * p.f22) + 2 * p.a0 * p.f11 * LAM / p.r0)
+    f = it.contact_forces()
+    assert it.x[0] == pytest.approx(-(yf + delta), rel=1e-6)
+    assert f.flange[0] == pytest.approx(kf * delta, rel=1e-6)
+    assert it.x[1] == pytest.approx(-kf * delta / (2 * p.f22), rel=1e-6)
+    # with saturating creep and the rising tread, and an outward lateral force F (a cant deficiency) to press
+    # it on the flange: the rails' lateral forces (flange + creep + contact angles) balance F and the spring
+    # the creep moment (rel. 1e-6)
+    wc = nonlinear_contact(p, LAM)
+    push = -40e3
+    it = NonlinearVehicleIntegrator(system, v, LAM, wc, 2e-3, force=force + np.array([push, 0.0]),
+                                    wheelset_curvature=1 / R, wheelset_dofs=[(0, 1)])
+    it.run(2000)
+    f = it.contact_forces()
+    assert f.flange_contact[0] and f.flange[0] > 1e3
+    assert f.lateral[0] == pytest.approx(-push, rel=1e-6)
+    assert f.yaw[0] == pytest.approx(k_psi * it.x[1], rel=1e-6)
+
+
+def curve_entry(model, contact, R, v, h, n, every=1):
+    """A vehicle at rest on straight track entering a uniform curve without transition (a turnout-like
+    step in curvature): constant curve forces from t = 0."""
+    it = NonlinearVehicleIntegrator(model, v, LAM, contact, h, force=curve_force(model, R), wheelset_curvature=1 / R)
+    return it, it.run(n, every)
+
+
+def test_flange_bounds_the_displacement_and_the_run_settles_on_the_steady_curving_state():
+    # issue 12: with the nonlinear contact |y| never exceeds the clearance plus the flange force over its
+    # stiffness (checked at every step from the contact's own force report, to 1e-12 m), the penetration
+    # stays small (< 4 mm, a flange force < 58 kN), while the linear model puts the leading wheelset 100 mm
+    # outside (Li, thesis, Eq. 2-19, R = 150 m, lambda = 0.1). After 6 s the leading bogie is in the steady
+    # nonlinear curving state of the Newton solver (to 2e-4 of the clearance); the trailing bogie, with its
+    # creep saturated and so lightly damped, still swings about its steady state (mean of the last 2 s within
+    # 5 % of the clearance).
+    model = build_vehicle(CONV, "free")
+    R, v = 150.0, 40 * KMH
+    it, X = curve_entry(model, nonlinear_contact(CONV, LAM), R, v, 4e-3, 1500)
+    kf, yf = ContactParameters().flange_stiffness, CONV.flange_clearance
+    y = X[:, 0:8:2]
+    f = it.correction.contact.forces(y, X[:, 1:8:2], X[:, 17:25:2], X[:, 18:26:2], v, 1 / R)
+    assert np.all(np.abs(y) <= yf + f.flange / kf + 1e-12)
+    assert f.flange_contact.any() and np.abs(y).max() < yf + 4e-3
+    steady = nonlinear_steady_curving(model, R, LAM)
+    assert np.abs(steady.linear_lateral_displacement).max() > 0.05
+    np.testing.assert_allclose(X[-1, 0:4:2], steady.lateral_displacement[:2], atol=2e-4 * yf)
+    np.testing.assert_allclose(X[-500:, 4:8:2].mean(axis=0), steady.lateral_displacement[2:], atol=0.05 * yf)
+    assert steady.flange_contact[0] and steady.flange_force[0] > 0
+
+
+def test_steady_curving_keeps_global_lateral_equilibrium():
+    # Newton's first law on the whole vehicle: the rails' lateral forces on the wheelsets balance the
+    # cant-deficiency forces m g phi_d of all bodies (rel. 1e-8; the springs are internal).
+    for preset in ("conventional", "model-2-set-2"):
+        model = build_vehicle(vehicle_parameters(preset), "free")
+        phi = 0.05
+        r = nonlinear_steady_curving(model, 250.0, LAM, cant_deficiency=phi)
+        p = model.params
+        f = nonlinear_contact(p, LAM).forces(r.lateral_displacement, r.attack_angle, 0.0, 0.0, 1.0, 1 / 250.0)
+        total_weight = (p.m_b + 2 * p.m_T + 4 * p.m_w) * p.g
+        assert f.lateral.sum() == pytest.approx(total_weight * phi, rel=1e-8)
+
+
+def test_step_size_convergence():
+    # the module docstring's claim, measured: the largest error of the 17 coordinates over the run against a
+    # 0.25 ms reference falls with the step, by >= 2.5x a halving (second order: 4x) on a smooth hunting
+    # transient (320 km/h, plain scheme), and by >= 1.8x (better than first order) on a curve entry at 40 km/h
+    # with repeated flange impacts (re-linearised scheme; the flange force is only continuous).
+    model = build_vehicle(CONV, "free")
+    t_end = 0.3
+
+    def hunting(h, every):
+        it = NonlinearVehicleIntegrator(model, 320 * KMH, LAM, nonlinear_contact(CONV, LAM), h,
+                                        relinearise_tolerance=None)
+        it.set_state(initial_disturbance(CONV, 3e-3))
+        return it.run(int(round(t_end / h)), every)[:, :17]
+
+    def entry(h, every):
+        return curve_entry(model, nonlinear_contact(CONV, LAM), 150.0, 40 * KMH, h, int(round(t_end / h)),
+                           every)[1][:, :17]
+
+    for run, factor in ((hunting, 2.5), (entry, 1.8)):
+        ref = run(0.25e-3, 16)
+        errors = [np.abs(run(h, every) - ref).max() for h, every in ((4e-3, 1), (2e-3, 2), (1e-3, 4))]
+        assert errors[0] / errors[1] >= factor and errors[1] / errors[2] >= factor, (run.__name__, errors)
+
+
+def test_limit_cycle_persists_from_two_disturbances():
+    # issue 12: above the nonlinear critical speed (Model I Set 2, lambda = 0.1: ~318 km/h, see the benchmark)
+    # the hunting limit cycle is the same from two different initial disturbances (every wheelset +2 mm at
+    # rest; every wheelset -8 mm moving at 0.1 m/s): it persists from both, runs on the flanges, and each
+    # wheelset's amplitude agrees within 1 % and the frequency within 0.1 Hz after 4 s (the cycle attracts
+    # within ~2 s: measured). (At lower speeds the two bogies can hunt in or out of phase, two coexisting
+    # cycles, so the speed is chosen where only one exists.)
+    model = build_vehicle(vehicle_parameters("model-1-set-2"), "free")
+    v = 400 * KMH
+    a = hunting_amplitude(model, v, LAM, disturbance=2e-3, duration=4.0)
+    x0 = initial_disturbance(model.params, -8e-3)
+    x0[17:25:2] = 0.1
+    b = hunting_amplitude(model, v, LAM, initial_state=x0, duration=4.0)
+    assert a.persists and b.persists
+    assert a.amplitude > CONV.flange_clearance and a.max_flange_force > 0  # a flange-contact cycle
+    np.testing.assert_allclose(b.wheelset_amplitudes, a.wheelset_amplitudes, rtol=0.01)
+    assert abs(b.frequency - a.frequency) <= 0.1
+
+
+def test_aitken_amplitude_extrapolation():
+    # exponential decay to rest extrapolates to 0; a geometric approach to a cycle to the cycle (exact)
+    assert converged_amplitude(1.0, 0.5, 0.25) == pytest.approx(0.0, abs=1e-15)
+    assert converged_amplitude(3.0, 2.5, 2.25) == pytest.approx(2.0, rel=1e-12)
+    assert converged_amplitude(1.0, 1.1, 1.2) == 1.2
+    # frequency from interpolated upward mean crossings of a sampled sine, to 1e-3
+    t = np.arange(0, 1.0, 2e-3)
+    assert oscillation_frequency(np.sin(2 * np.pi * 4.3 * t + 0.3), 2e-3) == pytest.approx(4.3, rel=1e-3)
