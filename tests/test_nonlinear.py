@@ -34,7 +34,7 @@ from vehicle_fmu.contact import (
     static_wheel_load,
 )
 from vehicle_fmu.forcing import cant_deficiency_force, curvature_creep_force, uniform_curve_frames
-from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator
+from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator, NonlinearVehicleSimulator
 from vehicle_fmu.parameters import vehicle_parameters
 from vehicle_fmu.state_space import state_matrix
 from vehicle_fmu.time_domain import FREE, TrackInputs, VehicleSimulator
@@ -174,6 +174,39 @@ def test_linear_contact_reproduces_the_linear_vehicle_simulator():
         ref.append(sim.x.copy())
     ref = np.array(ref)
     assert np.abs(X - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def curve_inputs(params, R):
+    qbar = uniform_curve_frames(params, 1 / R)
+    return TrackInputs(np.full(4, 1 / R), 0.0, qbar[[1, 3, 5, 7, 9, 12]], qbar[[0, 2, 4, 6, 8, 11]], np.zeros(6),
+                       np.zeros(6), np.zeros(4), np.zeros(4))
+
+
+def test_vehicle_simulator_with_nonlinear_contact():
+    # issue 12: "linear results unchanged bit for bit": NonlinearVehicleSimulator without a contact model is
+    # the linear VehicleSimulator exactly (np.array_equal on the state and every output after 200 steps).
+    # With the contact model it is the same method as NonlinearVehicleIntegrator on the same equations
+    # (plain scheme), so the two agree to rounding (1e-10 of the state) on a uniform curve, R = 150 m.
+    params = vehicle_parameters("model-1-set-2")
+    R, v, h = 150.0, 40 * KMH, 0.01
+    linear = VehicleSimulator(params, v, LAM, initial_joint_b=FREE)
+    same = NonlinearVehicleSimulator(params, v, LAM, None, initial_joint_b=FREE)
+    nonlin = NonlinearVehicleSimulator(params, v, LAM, ContactParameters(), initial_joint_b=FREE)
+    for sim in (linear, same, nonlin):
+        sim.set_inputs(curve_inputs(params, R), [0, 0, 0, 0], [0.0] * 4)
+    for _ in range(200):
+        for sim in (linear, same, nonlin):
+            sim.step(h)
+    assert np.array_equal(linear.x, same.x)
+    assert np.array_equal(linear.output_vector(), same.output_vector())
+    model = build_vehicle(params, "free")
+    it = NonlinearVehicleIntegrator(model, v, LAM, nonlinear_contact(params, LAM), h, force=curve_force(model, R),
+                                    wheelset_curvature=1 / R, relinearise_tolerance=None)
+    X = it.run(200)
+    assert np.abs(X[-1] - nonlin.x).max() <= 1e-10 * np.abs(nonlin.x).max()
+    assert np.abs(nonlin.x[0]) < params.flange_clearance < np.abs(linear.x[0])  # the tread holds it (Sec. 3.5)
+    q = nonlin.contact_quantities()
+    assert q.derailment_quotient.shape == (4,) and np.all(q.flange == 0.0)
 
 
 def test_small_amplitude_behaviour_equals_the_linear_model():

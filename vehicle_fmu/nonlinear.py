@@ -36,8 +36,10 @@ import numpy as np
 
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 
-from .contact import WheelsetContact, linear_wheelset_forces
+from .contact import ContactParameters, WheelsetContact, linear_contact, linear_wheelset_forces, nonlinear_contact
 from .state_space import discretise_foh, force_input_matrix, state_matrix
+from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
+from .topology import N_DOF
 
 NEWTON_TOLERANCE = 1e-10   # relative residual of the wheelset coordinates at which Newton stops [-]
 NEWTON_MAX_ITERATIONS = 25
@@ -202,12 +204,21 @@ class ImplicitContactStepper:
         ModelError
             Newton's method does not converge.
         """
+        x_linear = self.Phi @ x
+        if u is not None and self.Gamma_u.shape[1]:
+            x_linear += self.Gamma_u @ u
+        return self.complete(x_linear, x[self.z_index], dQ_start, correction, curvature, alignment, dQ_guess)
+
+    def complete(self, x_linear, z_start, dQ_start, correction: ContactCorrection, curvature, alignment,
+                 dQ_guess=None):
+        """:meth:`step` from the linear part x_linear = Phi x[k] + Gamma_u u[k] computed elsewhere.
+
+        z_start are the wheelset coordinates of x[k] (``x[k][z_index]``). Used by
+        :class:`NonlinearVehicleSimulator`, whose linear part is the linear simulator's own step.
+        """
         nw = self.n_wheelsets
         Jr = self._Jref_full
-        z_k = x[self.z_index]
-        x_pred = self.Phi @ x + self.G_start @ (dQ_start.reshape(-1) - Jr @ z_k)
-        if u is not None and self.Gamma_u.shape[1]:
-            x_pred += self.Gamma_u @ u
+        x_pred = x_linear + self.G_start @ (dQ_start.reshape(-1) - Jr @ z_start)
         z_pred = x_pred[self.z_index]
         guess = dQ_start if dQ_guess is None else dQ_guess
         SG = self.S_G_end
@@ -363,4 +374,97 @@ class NonlinearVehicleIntegrator:
         return self.correction.contact.forces(Z[0] - self.alignment, Z[1], Z[2], Z[3], self.speed, self.curvature)
 
 
-__all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NEWTON_TOLERANCE"]
+class NonlinearVehicleSimulator(VehicleSimulator):
+    """:class:`vehicle_fmu.time_domain.VehicleSimulator` with the nonlinear contact (the vehicle FMU's physics
+    for ``contact = nonlinear``).
+
+    Each step is the linear simulator's own step (exact discretisation of the current joint-B configuration
+    with the route inputs held, lever logic and all) completed by the implicit contact correction of
+    :class:`ImplicitContactStepper` (module docstring) on the same configuration's state matrix (plain scheme,
+    J_ref = 0, one stepper cached per configuration and step size, like the linear matrices). The wheelsets'
+    creepages see the route's curvature and alignment inputs. After the correction the lever angles and pin
+    forces are re-evaluated at the corrected state; a lever's locking test within the step itself sees the
+    linear prediction (it acts from the next step, as in the linear simulator).
+
+    Parameters
+    ----------
+    params, speed, conicity, initial_joint_b, lock_tolerance, divergence_limit :
+        As :class:`VehicleSimulator` (``conicity`` is the small-amplitude conicity).
+    contact : ContactParameters or None
+        The nonlinear contact's parameters; None gives the linear model, and then every step is exactly
+        (bit for bit) the linear simulator's.
+    """
+
+    def __init__(self, params, speed, conicity, contact: ContactParameters | None = None, **kwargs):
+        super().__init__(params, speed, conicity, **kwargs)
+        self.contact_parameters = contact
+        self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
+        self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
+        self._steppers = {}
+        self._dQ = np.zeros((2, 4))
+        # state rates per unit (F_y w1..w4, M_z w1..w4): the same in every joint-B configuration
+        self._contact_input = force_input_matrix(self.model)[:, np.r_[0:8:2, 1:8:2]]
+
+    def _stepper(self, cfg, h):
+        # one stepper per configuration object of the linear simulator's cache (which keeps them alive)
+        key = (id(cfg), h)
+        entry = self._steppers.get(key)
+        if entry is None:
+            entry = (cfg, ImplicitContactStepper(cfg["A"], cfg["B"], h, [(2 * i, 2 * i + 1) for i in range(4)]))
+            self._steppers[key] = entry
+        return entry[1]
+
+    def _wheelset_inputs(self):
+        u = self._u
+        return u[INPUT_VECTOR_SLICES["curvature_w"]], u[INPUT_VECTOR_SLICES["alignment"]]
+
+    def step(self, h: float):
+        """Advance one communication step of ``h`` seconds with the inputs held (see the class docstring)."""
+        if self.correction is None:
+            return super().step(h)
+        cfg = self._configuration(h)
+        stepper = self._stepper(cfg, h)
+        curvature, alignment = self._wheelset_inputs()
+        z_start = self.x[stepper.z_index]
+        dQ_start = self.correction(z_start.reshape(4, -1), curvature, alignment)
+        limit = self.divergence_limit
+        self.divergence_limit = math.inf  # the linear prediction is not the state: test after the correction
+        try:
+            super().step(h)
+        finally:
+            self.divergence_limit = limit
+        self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, curvature, alignment)
+        if self._rate_inputs is not None:
+            self._update_levers(*self._rate_inputs)
+        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:
+            raise InstabilityError(self._instability_message(cfg))
+
+    @property
+    def xdot(self) -> np.ndarray:
+        """State rates at the end of the last step, the contact correction included."""
+        xd = VehicleSimulator.xdot.fget(self)
+        if self.correction is None:
+            return xd
+        return xd + self._contact_input @ self._dQ.reshape(-1)
+
+    def contact_quantities(self):
+        """Contact forces, flange force and flag, wheel forces Y and Q of every wheelset at the current state
+        (:class:`vehicle_fmu.contact.WheelsetContactForces`; the linear contact when ``contact`` is None)."""
+        wc = self.wheelset_contact or linear_contact(self.params, self.conicity)
+        curvature, alignment = self._wheelset_inputs()
+        n = N_DOF
+        x = self.x
+        return wc.forces(x[0:8:2] - alignment, x[1:8:2], x[n:n + 8:2], x[n + 1:n + 8:2], self.speed, curvature)
+
+    def get_state(self) -> dict:
+        state = super().get_state()
+        state["contact_dQ"] = self._dQ.copy()
+        return state
+
+    def set_state(self, state: dict):
+        super().set_state(state)
+        self._dQ = np.array(state.get("contact_dQ", np.zeros((2, 4))), dtype=float)
+
+
+__all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NonlinearVehicleSimulator",
+           "NEWTON_TOLERANCE", "RELINEARISE_TOLERANCE"]

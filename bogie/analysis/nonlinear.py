@@ -17,7 +17,10 @@ conversions to km/h or mm belong to the CLI and the plots.
   bisection (each trial restarted from the last persisting state). The lowest speed at which the cycle
   persists is the nonlinear critical speed (e.g. H. True, "On the theory of nonlinear dynamics and its
   applications in vehicle systems dynamics", Vehicle System Dynamics 31 (1999) 393-421). The linear one
-  (:func:`bogie.analysis.stability.critical_speed`) is reported beside it.
+  (:func:`bogie.analysis.stability.critical_speed`) is reported beside it. A cycle "persists" while the
+  amplitude it converges to (Aitken-extrapolated, :class:`HuntingStage`) stays above an amplitude floor
+  (0.1 mm); when that happens only above the linear critical speed the bifurcation is supercritical (the
+  cycle shrinks to nothing at the linear critical speed, which is then the nonlinear one as well).
 """
 from __future__ import annotations
 
@@ -337,11 +340,19 @@ class BifurcationResult:
     stages : tuple of HuntingStage
         In the order run (descending speed, then the bisection trials).
     nonlinear_critical_speed : float or None
-        Lowest speed at which the limit cycle persisted [m/s] (within ``speed_tolerance``); None when it
-        died out already at the start speed.
+        Lowest speed at which a hunting limit cycle exists [m/s]: ``floor_speed`` when that is below the
+        linear critical speed (a subcritical bifurcation: large cycles persist where the linear model is
+        stable); the linear critical speed when the cycle shrinks below the amplitude floor only above it
+        (a supercritical bifurcation: cycles of vanishing amplitude are born at the linear critical speed).
+        None when the cycle died out already at the start speed.
     linear_critical_speed : float or None
         Of the same vehicle at the same conicity [m/s] (None = stable up to the scan's end).
     speed_tolerance : float [m/s]
+    floor_speed : float or None
+        Lowest speed at which the cycle's amplitude stayed above the amplitude floor (within
+        ``speed_tolerance``) [m/s].
+    bifurcation : str or None
+        ``subcritical`` or ``supercritical`` as above.
     """
 
     vehicle: str
@@ -351,6 +362,8 @@ class BifurcationResult:
     nonlinear_critical_speed: float | None
     linear_critical_speed: float | None
     speed_tolerance: float
+    floor_speed: float | None = None
+    bifurcation: str | None = None
 
     def branch(self):
         """(speeds [m/s], amplitudes [m]) of the stages on which the cycle persisted, by speed."""
@@ -360,6 +373,7 @@ class BifurcationResult:
     def to_dict(self) -> dict:
         return {"vehicle": self.vehicle, "conicity": self.conicity, "friction": self.friction,
                 "nonlinear_critical_speed_m_s": self.nonlinear_critical_speed,
+                "floor_speed_m_s": self.floor_speed, "bifurcation": self.bifurcation,
                 "linear_critical_speed_m_s": self.linear_critical_speed,
                 "speed_tolerance_m_s": self.speed_tolerance,
                 "stages": [{"speed_m_s": s.speed, "amplitude_m": s.amplitude,
@@ -435,29 +449,35 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
             x_end = initial_disturbance(model.params, disturbance)
         v_hi, x_hi, x = v, x_end, x_end
         v -= speed_step
-    if v_hi is None:
-        return BifurcationResult(model.params.vehicle_type, float(conicity), contact.friction, tuple(stages), None,
-                                 v_lin, float(speed_tolerance))
-    if v_lo is None:  # persisted down to the stop speed
-        return BifurcationResult(model.params.vehicle_type, float(conicity), contact.friction, tuple(stages), v_hi,
-                                 v_lin, float(speed_tolerance))
-    while v_hi - v_lo > speed_tolerance:
-        mid = 0.5 * (v_hi + v_lo)
-        stage, x_end = _stage(model, mid, conicity, wc, x_hi, stage_duration, *args)
-        stages.append(stage)
-        if stage.persists:
-            v_hi, x_hi = mid, (x_end if x_end is not None else x_hi)
-        else:
-            v_lo = mid
+    if v_hi is not None and v_lo is not None:
+        while v_hi - v_lo > speed_tolerance:
+            mid = 0.5 * (v_hi + v_lo)
+            stage, x_end = _stage(model, mid, conicity, wc, x_hi, stage_duration, *args)
+            stages.append(stage)
+            if stage.persists:
+                v_hi, x_hi = mid, (x_end if x_end is not None else x_hi)
+            else:
+                v_lo = mid
+    return _bifurcation_result(model, conicity, contact, stages, v_hi, v_lin, speed_tolerance)
+
+
+def _bifurcation_result(model, conicity, contact, stages, v_floor, v_lin, tolerance):
+    if v_floor is None:
+        v_nl, kind = None, None
+    elif v_lin is not None and v_floor >= v_lin - tolerance:
+        v_nl, kind = v_lin, "supercritical"
+    else:
+        v_nl, kind = v_floor, "subcritical"
     return BifurcationResult(model.params.vehicle_type, float(conicity), contact.friction, tuple(stages),
-                             float(v_hi), v_lin, float(speed_tolerance))
+                             None if v_nl is None else float(v_nl), v_lin, float(tolerance),
+                             None if v_floor is None else float(v_floor), kind)
 
 
 def plot_bifurcation(results, path, title=""):
     """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
 
     The stages on which the cycle persisted form the branch; the nonlinear (solid) and linear (dashed)
-    critical speeds are marked. ``results`` is a BifurcationResult or a list of them.
+    critical speeds are marked, and the amplitude floor's speed (dotted) where it differs. ``results`` is a BifurcationResult or a list of them.
     """
     from .plots import _plt, _save
 
@@ -474,6 +494,8 @@ def plot_bifurcation(results, path, title=""):
             ax.axvline(r.nonlinear_critical_speed * 3.6, color=color, lw=1)
         if r.linear_critical_speed is not None:
             ax.axvline(r.linear_critical_speed * 3.6, color=color, lw=1, ls="--")
+        if r.floor_speed is not None and r.floor_speed != r.nonlinear_critical_speed:
+            ax.axvline(r.floor_speed * 3.6, color=color, lw=1, ls=":")
         ax.plot([], [], color="k", lw=1, label="nonlinear critical speed" if k == 0 else None)
         ax.plot([], [], color="k", lw=1, ls="--", label="linear critical speed" if k == 0 else None)
     ax.set_xlabel("speed [km/h]")
