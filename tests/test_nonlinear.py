@@ -14,7 +14,9 @@ from bogie.analysis.nonlinear import (
     oscillation_frequency,
     initial_disturbance,
     nonlinear_steady_curving,
+    nonlinear_transition,
 )
+from bogie.analysis.transition import kinematic_transition, thesis_transition_route
 from bogie_core.errors import ParameterError
 from vehicle_fmu.assembly import LinearRailSystem, build_vehicle
 from vehicle_fmu.contact import (
@@ -316,6 +318,24 @@ def test_flange_bounds_the_displacement_and_the_run_settles_on_the_steady_curvin
     np.testing.assert_allclose(X[-1, 0:4:2], steady.lateral_displacement[:2], atol=2e-4 * yf)
     np.testing.assert_allclose(X[-500:, 4:8:2].mean(axis=0), steady.lateral_displacement[2:], atol=0.05 * yf)
     assert steady.flange_contact[0] and steady.flange_force[0] > 0
+
+
+def test_transition_with_rising_conicity_avoids_flange_contact():
+    # Li, thesis, Sec. 3.5: "If the conicity can rise as the wheelsets laterally move, it is possible for the
+    # perfect steering vehicles to avoid flange contact on the transition." On the thesis's transition to
+    # R = 305 m (cubic parabola, y_L = 5.7 m) at lambda = 0.1 the linear model puts Model I's leading
+    # wheelset 12.3 mm out (beyond the 5 mm clearance); the rising tread (pure-rolling radius 278 m < 305 m)
+    # keeps every wheelset inside the clearance with no flange force. The linear run of the same dynamic
+    # simulation (20 m/s) reproduces the kinematic analysis (Li, Eq. 2-24) to 1.5 % (creep lag at 20 m/s).
+    model = build_vehicle(vehicle_parameters("model-1-set-2"), "free")
+    route = thesis_transition_route(lead_in=30.0, curve_length=60.0)
+    r = nonlinear_transition(model, LAM, route, speed=20.0, h=0.01)
+    kin = kinematic_transition(model, LAM, route)
+    np.testing.assert_allclose(np.abs(r.linear_lateral_displacement).max(axis=0),
+                               np.abs(kin.lateral_displacement).max(axis=0), rtol=0.015)
+    assert np.abs(r.linear_lateral_displacement).max() > model.params.flange_clearance
+    assert np.abs(r.lateral_displacement).max() < model.params.flange_clearance
+    assert r.flange_force.max() == 0.0
 
 
 def test_steady_curving_keeps_global_lateral_equilibrium():

@@ -19,20 +19,33 @@ value dQ[k+1] = dQ(x[k+1]) makes the step implicit; it depends only on the 4 n_w
 rates z = S x, so each step solves the 16-unknown system z = S x_pred + S Gamma1 dQ(z) by Newton's method
 with a finite-difference Jacobian (block-diagonal over the wheelsets, one batched evaluation).
 
+**Re-linearisation** (default of :class:`NonlinearVehicleIntegrator`): the same equations are written as
+x' = (A + B_c J_ref S) x + B_u u + B_c (dQ - J_ref z) with J_ref the contact's Jacobian at a recent state,
+renewed (one matrix exponential) when the Jacobian has moved by more than :data:`RELINEARISE_TOLERANCE`.
+The stiff part of the contact (the flange spring, the creep damping that saturation removes at low speed)
+is then integrated exactly and the implicit correction only carries the slowly varying remainder.
+
 Properties:
 
-- with the linear contact dQ = 0 and the step is the exact discretisation of the linear model, the same as
-  :class:`vehicle_fmu.time_domain.VehicleSimulator` (to rounding: agreement to 1e-12 relative is tested);
-- second order in h where dQ is smooth; in the stiff limit (the creep damping of A much larger than the
-  true, saturated damping) the scheme reduces to implicit Euler on the slow part and stays stable at any h
-  (no small-step explicit loop); flange contact makes dQ only continuous, which lowers the observed order
-  near flange impacts (the step-size convergence is shown in tests/test_nonlinear.py).
+- with the linear contact dQ = 0 and the step is the exact discretisation of the linear model: the
+  integrator follows :class:`vehicle_fmu.time_domain.VehicleSimulator` to 1e-12 of the response (rounding of
+  two matrix exponentials; tested), and :class:`NonlinearVehicleSimulator` without a contact model *is* the
+  linear simulator, bit for bit (tested);
+- stable at any h in the stiff limit (creep damping of A far larger than 1/h): the plain scheme then
+  reduces to implicit Euler on the slow part, never a small-step explicit loop;
+- step-size convergence (tests/test_nonlinear.py, errors against a 0.25 ms reference over 0.3 s): on a
+  hunting transient at 320 km/h (plain scheme) the error falls ~3.4x a halving (second order); on a curve
+  entry at 40 km/h onto R = 150 m with repeated flange impacts, where the plain scheme degrades to first
+  order with numerical damping of the flange bounce (errors 7.0, 5.0, 3.6, 1.6 mm at h = 4, 2, 1, 0.5 ms),
+  the re-linearised one gives 1.7, 0.42, 0.16, 0.07 mm (4x, 2.7x, 2.3x a halving; the flange force is only
+  continuous, so second order is not reached across impacts).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import scipy.linalg
 
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 
@@ -111,6 +124,17 @@ class ContactCorrection:
         return F[:, :, 0], np.transpose(J, (0, 2, 1)).reshape(2, 4, nw)
 
 
+def _zero_order_hold(A, B, h):
+    """int_0^h e^{As} ds B (n, m) from one matrix exponential of [[A, B], [0, 0]] h (Van Loan)."""
+    n, m = B.shape
+    if m == 0:
+        return np.zeros((n, 0))
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = A * h
+    aug[:n, n:] = B * h
+    return scipy.linalg.expm(aug)[:n, n:]
+
+
 class ImplicitContactStepper:
     """One step of the implicit exponential integrator (see the module docstring).
 
@@ -174,12 +198,11 @@ class ImplicitContactStepper:
         Jf = self._full(self.J_ref)
         A_ref = self.A.copy()
         A_ref[:, self.z_index] += self.Bc @ Jf
-        m = self.Bc.shape[1]
-        Phi, G0, G1 = discretise_foh(A_ref, np.hstack((self.Bc, self.Bu)), self.h)
+        Phi, G0, G1 = discretise_foh(A_ref, self.Bc, self.h)
         self.Phi = Phi
-        self.Gamma_u = G0[:, m:]           # zero-order hold of the inputs
-        self.G_start = G0[:, :m] - G1[:, :m]   # weight of g[k]
-        self.G_end = G1[:, :m]                 # weight of g[k+1]
+        self.Gamma_u = _zero_order_hold(A_ref, self.Bu, self.h)  # of the inputs
+        self.G_start = G0 - G1   # weight of g[k]
+        self.G_end = G1          # weight of g[k+1]
         self.S_G_end = self.G_end[self.z_index]
         self._Jref_full = Jf
 
@@ -279,7 +302,7 @@ class NonlinearVehicleIntegrator:
     h : float
         Step [s].
     force : ndarray (17,), optional
-        Constant generalised force [N, N*m], held.
+        Generalised force [N, N*m], held (changed with :meth:`set_forcing`).
     wheelset_curvature : ndarray (4,) or float
         Curvature at each wheelset [1/m] (the contact's curvature creepage; the linear curving creep force
         -2 a0^2 f11 kappa must be in ``force``).
@@ -311,9 +334,9 @@ class NonlinearVehicleIntegrator:
         F = np.zeros(n) if force is None else np.asarray(force, float)
         if F.shape != (n,):
             raise ParameterError(f"force must have shape ({n},), got {F.shape}")
-        self._force = F
-        # the constant force enters as one held input column
-        self.stepper = ImplicitContactStepper(A, Bf, h, dofs, input_matrix=(Bf @ F)[:, None],
+        self._force = F.copy()
+        # the generalised force enters as held inputs (zero-order hold over each step)
+        self.stepper = ImplicitContactStepper(A, Bf, h, dofs, input_matrix=Bf,
                                               relinearise_tolerance=relinearise_tolerance)
         self.correction = ContactCorrection(contact, conicity, speed)
         nw = len(dofs)
@@ -338,14 +361,26 @@ class NonlinearVehicleIntegrator:
             self._dQ = self.correction(self._wheelset_z(self.x), self.curvature, self.alignment)
         guess = None if self._dQ_previous is None else 2.0 * self._dQ - self._dQ_previous
         self._dQ_previous = self._dQ
-        self.x, self._dQ = self.stepper.step(self.x, self._ONE, self._dQ, self.correction, self.curvature,
+        self.x, self._dQ = self.stepper.step(self.x, self._force, self._dQ, self.correction, self.curvature,
                                              self.alignment, guess)
         self.steps_taken += 1
         if not np.abs(self.x[self.stepper.iy]).max() <= self.divergence_limit:
             raise InstabilityError(f"wheelset lateral displacement beyond {self.divergence_limit:g} m at "
                                    f"{self.speed:g} m/s")
 
-    _ONE = np.ones(1)
+    def set_forcing(self, force=None, wheelset_curvature=None, alignment=None):
+        """Change the held generalised force (17,) [N, N*m], the wheelsets' curvature [1/m] or alignment [m]
+        from the next step on (e.g. along a route)."""
+        if force is not None:
+            F = np.asarray(force, float)
+            if F.shape != self._force.shape:
+                raise ParameterError(f"force must have shape {self._force.shape}, got {F.shape}")
+            self._force = F.copy()
+        if wheelset_curvature is not None:
+            self.curvature = np.broadcast_to(np.asarray(wheelset_curvature, float), self.curvature.shape).copy()
+        if alignment is not None:
+            self.alignment = np.broadcast_to(np.asarray(alignment, float), self.alignment.shape).copy()
+        self._dQ = self._dQ_previous = None  # dQ at the start of the next step sees the new inputs
 
     def set_state(self, x):
         """Set the state [q, q'] (34,) [m, rad, m/s, rad/s] (time restarts at 0)."""

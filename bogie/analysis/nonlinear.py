@@ -204,6 +204,121 @@ def nonlinear_steady_curving(model, radius: float, conicity: float, cant_deficie
         pure_rolling_radius=pure_rolling_radius(wc.geometry, p), q=q, newton_iterations=it)
 
 
+# ------------------------------------------------------------------------------------------ transition
+
+@dataclass(frozen=True)
+class NonlinearTransitionResult:
+    """A run along a route with the nonlinear contact, beside the linear contact (arrays (n, 4): wheelsets).
+
+    Attributes
+    ----------
+    distance : ndarray (n,)
+        Carbody-centre arc length from the route start [m].
+    lateral_displacement, linear_lateral_displacement : ndarray (n, 4)
+        From the track centre, nonlinear and linear contact [m].
+    flange_force : ndarray (n, 4) [N]
+    derailment_quotient : ndarray (n, 4) [-]
+    speed : float [m/s]
+    conicity : float [-]
+    """
+
+    distance: np.ndarray
+    lateral_displacement: np.ndarray
+    linear_lateral_displacement: np.ndarray
+    flange_force: np.ndarray
+    derailment_quotient: np.ndarray
+    speed: float
+    conicity: float
+
+    def to_dict(self) -> dict:
+        return {"speed_m_s": self.speed, "conicity": self.conicity,
+                "max_abs_lateral_displacement_m": np.abs(self.lateral_displacement).max(axis=0).tolist(),
+                "linear_max_abs_lateral_displacement_m": np.abs(self.linear_lateral_displacement).max(axis=0).tolist(),
+                "flange_contact_distance_m": float(np.count_nonzero((self.flange_force > 0).any(axis=1))
+                                                   * (self.distance[1] - self.distance[0])),
+                "max_flange_force_N": float(self.flange_force.max()),
+                "max_derailment_quotient": float(self.derailment_quotient.max())}
+
+
+def nonlinear_transition(model, conicity: float, route=None, speed: float = 20.0, h: float = 5e-3,
+                         contact: ContactParameters | None = None, cant_deficiency: float = 0.0,
+                         record_every: int = 10, forcing_spacing: float = 0.5) -> NonlinearTransitionResult:
+    """Run the vehicle along a route (default Li, thesis, Sec. 3.5: straight, 100 m cubic parabola, curve)
+    with the nonlinear contact and, beside it, the linear one.
+
+    A dynamic run at ``speed`` from rest on the straight; the route forces of
+    :func:`bogie.analysis.transition.curve_forcing` (local-frame elastic force, curving creep force, cant
+    deficiency; interpolated from a 0.5 m grid) are held over each step; like the kinematic analysis of Li,
+    Eq. (2-24), the run leaves out the local frames' rates. The integrator is :class:`vehicle_fmu.nonlinear.NonlinearVehicleIntegrator`
+    (re-linearised); the linear run uses the same integrator with the linear contact (the exact
+    discretisation of the thesis's model).
+
+    Parameters
+    ----------
+    model : VehicleModel
+    conicity : float
+        Small-amplitude conicity [-].
+    route : track_fmu.geometry.Route, optional
+    speed : float
+        [m/s], > 0 (low: the thesis's analysis is kinematic).
+    h : float
+        Step [s].
+    contact : ContactParameters, optional
+    cant_deficiency : float
+        phi_d [rad].
+    record_every : int
+        Record every n-th step.
+    forcing_spacing : float
+        The route forces are evaluated every ``forcing_spacing`` metres and interpolated linearly [m].
+    """
+    from .transition import curve_forcing, thesis_transition_route
+
+    problems = []
+    for name, value in (("conicity", conicity), ("speed", speed), ("h", h)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            problems.append(f"{name} must be > 0, got {value!r}")
+    if problems:
+        raise ParameterError(problems)
+    route = route or thesis_transition_route()
+    p = model.params
+    half = p.l0 + p.a
+    s0, s1 = half + 1.0, route.length - half - 1.0
+    n = int((s1 - s0) / (speed * h))
+    # the route's forces on a grid of forcing_spacing, linearly interpolated at each step's start
+    m = int(np.ceil((s1 - s0) / forcing_spacing)) + 1
+    grid = s0 + forcing_spacing * np.arange(m)
+    table = [curve_forcing(model, route, s, cant_deficiency) for s in grid]
+    F_grid = np.array([t[0] for t in table])
+    K_grid = np.array([t[2] for t in table])
+    wc = nonlinear_contact(p, conicity, contact)
+    runs = {}
+    from vehicle_fmu.contact import linear_contact
+    for name, c in (("nonlinear", wc), ("linear", linear_contact(p, conicity))):
+        it = NonlinearVehicleIntegrator(model, speed, conicity, c, h, divergence_limit=1.0)
+        rec = []
+        for k in range(n):
+            pos = speed * k * h / forcing_spacing
+            j = min(int(pos), m - 2)
+            w = pos - j
+            F = (1 - w) * F_grid[j] + w * F_grid[j + 1]
+            kappa = (1 - w) * K_grid[j] + w * K_grid[j + 1]
+            it.set_forcing(F, kappa)
+            it.step()
+            if (k + 1) % record_every == 0:
+                rec.append((s0 + speed * (k + 1) * h, it.x.copy(), kappa))
+        runs[name] = rec
+    dist = np.array([r[0] for r in runs["nonlinear"]])
+    X = np.array([r[1] for r in runs["nonlinear"]])
+    K = np.array([r[2] for r in runs["nonlinear"]])
+    XL = np.array([r[1] for r in runs["linear"]])
+    nd = model.M.shape[0]
+    f = wc.forces(X[:, 0:8:2], X[:, 1:8:2], X[:, nd:nd + 8:2], X[:, nd + 1:nd + 8:2], speed, K)
+    return NonlinearTransitionResult(distance=dist, lateral_displacement=X[:, 0:8:2],
+                                     linear_lateral_displacement=XL[:, 0:8:2], flange_force=f.flange,
+                                     derailment_quotient=f.derailment_quotient, speed=float(speed),
+                                     conicity=float(conicity))
+
+
 # ------------------------------------------------------------------------------------------ hunting
 
 def initial_disturbance(params, amplitude: float) -> np.ndarray:
@@ -507,5 +622,6 @@ def plot_bifurcation(results, path, title=""):
     return path
 
 
-__all__ = ["BifurcationResult", "HuntingStage", "converged_amplitude", "oscillation_frequency", "NonlinearCurvingResult", "hunting_amplitude",
+__all__ = ["BifurcationResult", "HuntingStage", "NonlinearTransitionResult", "converged_amplitude",
+           "nonlinear_transition", "oscillation_frequency", "NonlinearCurvingResult", "hunting_amplitude",
            "initial_disturbance", "nonlinear_critical_speed", "nonlinear_steady_curving", "plot_bifurcation"]
