@@ -332,7 +332,7 @@ def initial_disturbance(params, amplitude: float) -> np.ndarray:
 class HuntingStage:
     """One constant-speed stage of a (decelerating) hunting run.
 
-    The amplitudes a1, a2, a3 of the monitored wheelset (largest |y| over three consecutive windows at the
+    The amplitudes a1, a2, a3 of the monitored wheelset(s) (largest |y| over three consecutive windows at the
     end of the stage) give the amplitude the motion converges to by Aitken's delta-squared extrapolation,
     a3 - (a3 - a2)^2 / (a3 - 2 a2 + a1): zero for a motion decaying exponentially to rest, the limit-cycle
     amplitude for one converging to a cycle (used only while the amplitudes still decrease).
@@ -341,11 +341,12 @@ class HuntingStage:
     ----------
     speed : float [m/s]
     amplitude : float
-        a3, the largest |y| of the monitored wheelset over the stage's last window [m].
+        a3, the largest |y| of the monitored wheelset(s) over the stage's last window [m].
     converged_amplitude : float
         The extrapolated amplitude [m].
     frequency : float
-        Oscillation frequency of the monitored wheelset over the last window (:func:`oscillation_frequency`)
+        Oscillation frequency of the wheelset with the largest amplitude over the last window
+        (:func:`oscillation_frequency`)
         [Hz] (0 without oscillation).
     persists : bool
         converged_amplitude >= the amplitude floor.
@@ -388,9 +389,10 @@ def _stage(model, speed, conicity, contact_model, x0, duration, window, h, wheel
         X = it.run(n)
     except InstabilityError:  # left the validity of the model: counts as persisting hunting
         return HuntingStage(speed, math.inf, math.inf, 0.0, True, math.inf), None
-    y = X[:, 2 * (wheelset - 1)]
-    a1, a2, a3 = (float(np.abs(y[n - k * nw:n - (k - 1) * nw]).max()) for k in (3, 2, 1))
-    freq = oscillation_frequency(y[-nw:], h)
+    Y = X[:, 0:8:2] if wheelset is None else X[:, [2 * (wheelset - 1)]]
+    a1, a2, a3 = (float(np.abs(Y[n - k * nw:n - (k - 1) * nw]).max()) for k in (3, 2, 1))
+    biggest = int(np.argmax(np.abs(Y[-nw:]).max(axis=0)))
+    freq = oscillation_frequency(Y[-nw:, biggest], h)
     over = np.abs(X[-nw:, 0:8:2]) - model.params.flange_clearance
     fmax = float(contact_model.contact.flange_stiffness * max(over.max(), 0.0)) if contact_model.flange else 0.0
     a_inf = converged_amplitude(a1, a2, a3)
@@ -415,7 +417,7 @@ def oscillation_frequency(signal, h: float) -> float:
 
 def hunting_amplitude(model, speed: float, conicity: float, contact: ContactParameters | None = None,
                       disturbance: float = 6e-3, initial_state=None, duration: float = 4.0, window: float = 1.0,
-                      h: float = 2e-3, wheelset: int = 1, amplitude_floor: float = 1e-4) -> HuntingStage:
+                      h: float = 2e-3, wheelset: int | None = None, amplitude_floor: float = 1e-4) -> HuntingStage:
     """Run on straight ideal track at constant ``speed`` [m/s] from a disturbance and measure the hunting.
 
     Parameters
@@ -432,8 +434,8 @@ def hunting_amplitude(model, speed: float, conicity: float, contact: ContactPara
         Stage length and measuring window [s].
     h : float
         Step [s].
-    wheelset : int
-        Monitored wheelset (1..4).
+    wheelset : int or None
+        Monitored wheelset (1..4); None: all (the largest amplitude of any wheelset counts).
     amplitude_floor : float
         Smallest (extrapolated) amplitude that counts as hunting [m].
     """
@@ -501,7 +503,7 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
                              start_speed: float | None = None, stop_speed: float = 10.0,
                              speed_step: float = 10.0 / 3.6, speed_tolerance: float = 0.5 / 3.6,
                              disturbance: float = 6e-3, stage_duration: float = 3.0, window: float = 0.75,
-                             first_stage_duration: float = 6.0, h: float = 2e-3, wheelset: int = 1,
+                             first_stage_duration: float = 6.0, h: float = 2e-3, wheelset: int | None = None,
                              amplitude_floor: float = 1e-4) -> BifurcationResult:
     """Nonlinear critical speed by a stepped decelerating run (see the module docstring).
 
@@ -529,8 +531,8 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
         Length of the first stage (the transient from the disturbance) [s].
     h : float
         Integration step [s].
-    wheelset : int
-        Monitored wheelset (1..4).
+    wheelset : int or None
+        Monitored wheelset (1..4); None: all (either bogie hunting counts).
     amplitude_floor : float
         Smallest extrapolated amplitude that counts as a persisting cycle [m] (:class:`HuntingStage`).
     """
@@ -614,7 +616,7 @@ def plot_bifurcation(results, path, title=""):
         ax.plot([], [], color="k", lw=1, label="nonlinear critical speed" if k == 0 else None)
         ax.plot([], [], color="k", lw=1, ls="--", label="linear critical speed" if k == 0 else None)
     ax.set_xlabel("speed [km/h]")
-    ax.set_ylabel("limit-cycle amplitude of wheelset 1 [mm]")
+    ax.set_ylabel("limit-cycle amplitude (largest wheelset) [mm]")
     ax.grid(True)
     ax.legend(fontsize=8)
     ax.set_title(title)
