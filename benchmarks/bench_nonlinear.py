@@ -23,7 +23,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bogie.analysis.nonlinear import initial_disturbance, nonlinear_critical_speed, plot_bifurcation  # noqa: E402
+from bogie.analysis.nonlinear import (  # noqa: E402
+    conicity_report,
+    initial_disturbance,
+    nonlinear_critical_speed,
+    plot_bifurcation,
+)
 from bogie.analysis.stability import critical_speed  # noqa: E402
 from vehicle_fmu.assembly import build_vehicle  # noqa: E402
 from vehicle_fmu.contact import ContactParameters, nonlinear_contact  # noqa: E402
@@ -67,6 +72,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     contact = ContactParameters(friction=args.friction, contact_angle_term=not args.no_contact_angle)
     results, figures = [], {"critical_speed": []}
+    rep = conicity_report(vehicle_parameters(args.vehicles[0]), args.conicity, contact, [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3])
+    figures["equivalent_conicity"] = rep
+    print("equivalent conicity (harmonic balance) at 1..6 mm: "
+          + ", ".join(f"{v:.3f}" for v in rep["equivalent_conicity"])
+          + f"; pure-rolling radius within the clearance {rep['pure_rolling_radius_m']:.0f} m")
     for preset in args.vehicles:
         model = build_vehicle(vehicle_parameters(preset), args.joint_b)
         t0 = time.perf_counter()

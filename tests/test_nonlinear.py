@@ -31,6 +31,7 @@ from vehicle_fmu.contact import (
     nadal_limit,
     nonlinear_contact,
     pure_rolling_radius,
+    safety_summary,
     saturated_creep_forces,
     shen_hedrick_elkins_factor,
     static_wheel_load,
@@ -313,11 +314,19 @@ def test_flange_bounds_the_displacement_and_the_run_settles_on_the_steady_curvin
     f = it.correction.contact.forces(y, X[:, 1:8:2], X[:, 17:25:2], X[:, 18:26:2], v, 1 / R)
     assert np.all(np.abs(y) <= yf + f.flange / kf + 1e-12)
     assert f.flange_contact.any() and np.abs(y).max() < yf + 4e-3
+    # the safety summary: the leading (outer, right-hand) wheel's Y is its flange force plus its creep and
+    # normal-force components, so at the largest flange force Y >= that force
+    summary = safety_summary(f, ContactParameters(), sample_time=4e-3)
+    assert summary["max_lateral_wheel_force_N"] >= f.flange[:, 0].max()
+    assert summary["max_derailment_quotient"] == pytest.approx(summary["max_lateral_wheel_force_N"] / f.Q)
+    assert 0 < summary["flange_contact_time_s"] <= 6.0
     steady = nonlinear_steady_curving(model, R, LAM)
     assert np.abs(steady.linear_lateral_displacement).max() > 0.05
     np.testing.assert_allclose(X[-1, 0:4:2], steady.lateral_displacement[:2], atol=2e-4 * yf)
     np.testing.assert_allclose(X[-500:, 4:8:2].mean(axis=0), steady.lateral_displacement[2:], atol=0.05 * yf)
     assert steady.flange_contact[0] and steady.flange_force[0] > 0
+    # the entry's flange impacts load the leading wheel more than steady curving does
+    assert summary["max_derailment_quotient"] > steady.derailment_quotient[0]
 
 
 def test_transition_with_rising_conicity_avoids_flange_contact():

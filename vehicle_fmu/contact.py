@@ -23,6 +23,7 @@ Everything is vectorised: each function accepts arrays of any shape (e.g. (4,) f
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 
@@ -101,7 +102,6 @@ class ContactParameters:
         if unknown:
             raise ParameterError([f"unknown contact parameter {n!r} (known: {', '.join(sorted(names))})"
                                   for n in unknown])
-        import dataclasses
         return dataclasses.replace(self, **changes)
 
 
@@ -535,8 +535,12 @@ class WheelsetContact:
             eps = np.ones_like(fx)
         over = np.abs(y) - p.flange_clearance
         flange = c.flange_stiffness * np.maximum(over, 0.0) if self.flange else np.zeros_like(y)
-        tan_l, tan_r = self.geometry.contact_angle_tangents(y)
-        angle_force = -self.Q * (tan_l - tan_r) if self._angle_term else 0.0
+        if self._angle_term:
+            tan_l, tan_r = self.geometry.contact_angle_tangents(y)
+            angle_force = -self.Q * (tan_l - tan_r)
+        else:  # equal contact angles (the conical wheelset): their lateral forces cancel
+            tan_l = tan_r = np.full_like(y, self.geometry.conicity)
+            angle_force = 0.0
         sgn = np.sign(y)
         lateral = 2.0 * fy + angle_force - sgn * flange
         yaw = 2.0 * p.a0 * fx
@@ -563,6 +567,40 @@ class WheelsetContact:
         if self.flange:
             lateral = lateral - np.sign(y) * c.flange_stiffness * np.maximum(np.abs(y) - p.flange_clearance, 0.0)
         return lateral, 2.0 * p.a0 * fx
+
+
+def safety_summary(forces: WheelsetContactForces, contact: ContactParameters, sample_time: float | None = None,
+                   leading: int = 0) -> dict:
+    """Summary of the safety quantities over a run (issue 12's summary keys, in SI units).
+
+    Parameters
+    ----------
+    forces : WheelsetContactForces
+        Of a run, arrays (n_samples, 4) (or (4,) for one state).
+    contact : ContactParameters
+        Flange angle and friction of the Nadal limit.
+    sample_time : float, optional
+        Time between samples [s], for the flange-contact time.
+    leading : int
+        Column of the leading wheelset (0: wheelset 1 when running forwards).
+
+    Returns
+    -------
+    dict
+        ``flange_contact_time_s`` (samples with any wheelset in flange contact times sample_time; None
+        without sample_time), ``max_flange_force_N`` (any wheelset), ``max_lateral_wheel_force_N`` and
+        ``vertical_wheel_force_N`` of the leading wheels, ``max_derailment_quotient`` (leading wheels),
+        ``nadal_limit`` and ``nadal_exceeded``.
+    """
+    flange = np.atleast_2d(forces.flange)
+    contact_any = np.atleast_2d(forces.flange_contact).any(axis=1)
+    Y = np.maximum(np.atleast_2d(forces.Y_left)[:, leading], np.atleast_2d(forces.Y_right)[:, leading])
+    q_max = float(np.max(Y) / forces.Q)
+    limit = nadal_limit(contact.flange_angle, contact.friction)
+    return {"flange_contact_time_s": None if sample_time is None else float(contact_any.sum() * sample_time),
+            "max_flange_force_N": float(flange.max()), "max_lateral_wheel_force_N": float(Y.max()),
+            "vertical_wheel_force_N": float(forces.Q), "max_derailment_quotient": q_max,
+            "nadal_limit": limit, "nadal_exceeded": bool(q_max > limit)}
 
 
 def linear_wheelset_forces(params, conicity, y, psi, ydot, psidot, speed, curvature=0.0):
@@ -600,5 +638,5 @@ __all__ = [
     "CONTACT_PARAMETER_SOURCES", "ContactParameters", "ContactGeometry", "ParametricTread", "LinearGeometry",
     "TabulatedGeometry", "WheelsetContact", "WheelsetContactForces", "equivalent_conicity", "linear_contact",
     "linear_wheelset_forces", "nadal_limit", "nonlinear_contact", "pure_rolling_radius",
-    "saturated_creep_forces", "shen_hedrick_elkins_factor", "static_wheel_load",
+    "safety_summary", "saturated_creep_forces", "shen_hedrick_elkins_factor", "static_wheel_load",
 ]

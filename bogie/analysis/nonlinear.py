@@ -590,6 +590,54 @@ def _bifurcation_result(model, conicity, contact, stages, v_floor, v_lin, tolera
                              None if v_floor is None else float(v_floor), kind)
 
 
+def conicity_report(params, conicity: float, contact: ContactParameters | None = None, amplitudes=None) -> dict:
+    """Equivalent conicity of the nonlinear tread against amplitude (harmonic balance) and its geometry.
+
+    Parameters
+    ----------
+    params : VehicleParameters
+    conicity : float
+        Small-amplitude conicity [-].
+    contact : ContactParameters, optional
+    amplitudes : array_like, optional
+        [m]; default 0.5 mm to 10 mm in 0.5 mm steps.
+
+    Returns
+    -------
+    dict
+        ``amplitude_m``, ``equivalent_conicity``, ``root_contact_angle_rad`` (contact angle at the flange
+        root), ``pure_rolling_radius_m`` (smallest radius in pure rolling within the clearance).
+    """
+    from vehicle_fmu.contact import equivalent_conicity
+
+    tread = nonlinear_contact(params, conicity, contact).geometry
+    A = np.arange(1, 21) * 0.5e-3 if amplitudes is None else np.asarray(amplitudes, float)
+    return {"amplitude_m": A.tolist(), "equivalent_conicity": equivalent_conicity(tread, A).tolist(),
+            "root_contact_angle_rad": math.atan(tread.root_slope),
+            "pure_rolling_radius_m": pure_rolling_radius(tread, params)}
+
+
+def plot_equivalent_conicity(reports, path, labels=None, title=""):
+    """Equivalent conicity against amplitude [mm], one curve per :func:`conicity_report`."""
+    from .plots import _plt, _save
+
+    if isinstance(reports, dict):
+        reports = [reports]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, r in enumerate(reports):
+        label = labels[k] if labels else None
+        ax.plot(np.array(r["amplitude_m"]) * 1e3, r["equivalent_conicity"], "o-", label=label)
+    ax.set_xlabel("amplitude [mm]")
+    ax.set_ylabel("equivalent conicity [-]")
+    ax.grid(True)
+    if labels:
+        ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)
+    return path
+
+
 def plot_bifurcation(results, path, title=""):
     """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
 
@@ -624,6 +672,7 @@ def plot_bifurcation(results, path, title=""):
     return path
 
 
-__all__ = ["BifurcationResult", "HuntingStage", "NonlinearTransitionResult", "converged_amplitude",
+__all__ = ["BifurcationResult", "HuntingStage", "NonlinearTransitionResult", "conicity_report", "converged_amplitude",
+           "plot_equivalent_conicity",
            "nonlinear_transition", "oscillation_frequency", "NonlinearCurvingResult", "hunting_amplitude",
            "initial_disturbance", "nonlinear_critical_speed", "nonlinear_steady_curving", "plot_bifurcation"]
