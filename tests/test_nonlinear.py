@@ -277,6 +277,13 @@ def test_single_wheelset_on_a_sharp_curve_reaches_the_closed_form_flange_force()
     assert it.x[0] == pytest.approx(-(yf + delta), rel=1e-6)
     assert f.flange[0] == pytest.approx(kf * delta, rel=1e-6)
     assert it.x[1] == pytest.approx(-kf * delta / (2 * p.f22), rel=1e-6)
+    # the same steady state at walking pace with a 20 ms step, where the creep damping 2 f22 / v makes the
+    # wheelset's own rate ~3e4 1/s (h * rate ~ 600): the exact linear part and the implicit correction stay
+    # stable and reach it (no small explicit steps; same closed form, rel. 1e-6; plain scheme, J_ref = 0)
+    slow = NonlinearVehicleIntegrator(system, 0.5, LAM, contact, 0.02, force=force, wheelset_curvature=1 / R,
+                                      wheelset_dofs=[(0, 1)], relinearise_tolerance=None)
+    slow.run(3000)  # 60 s: the slowest time constant, creep damping over flange stiffness, is ~3 s
+    assert slow.contact_forces().flange[0] == pytest.approx(kf * delta, rel=1e-6)
     # with saturating creep and the rising tread, and an outward lateral force F (a cant deficiency) to press
     # it on the flange: the rails' lateral forces (flange + creep + contact angles) balance F and the spring
     # the creep moment (rel. 1e-6)

@@ -417,7 +417,8 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     with the route inputs held, lever logic and all) completed by the implicit contact correction of
     :class:`ImplicitContactStepper` (module docstring) on the same configuration's state matrix (plain scheme,
     J_ref = 0, one stepper cached per configuration and step size, like the linear matrices). The wheelsets'
-    creepages see the route's curvature and alignment inputs. After the correction the lever angles and pin
+    creepages see the route's curvature and alignment inputs; the cross-level input acts through the linear
+    model's term (Li, thesis, Eq. 2-13c) only. After the correction the lever angles and pin
     forces are re-evaluated at the corrected state; a lever's locking test within the step itself sees the
     linear prediction (it acts from the next step, as in the linear simulator).
 
