@@ -144,6 +144,21 @@ def test_linear_contact_is_the_thesis_model():
     np.testing.assert_allclose(mz, lm, rtol=1e-12, atol=1e-12 * np.abs(lm).max())
 
 
+def test_fused_correction_equals_the_difference_of_the_two_contact_laws():
+    # the integrator's one-pass dQ equals nonlinear minus linear forces (rel. 1e-9 of the force scale:
+    # rounding of the cancellation), over states on the tread and on the flange, saturated and not
+    rng = np.random.default_rng(2)
+    y, psi, yd, psid = rng.normal(0, [6e-3, 3e-3, 0.1, 0.1], size=(500, 4)).T
+    kappa = rng.normal(0, 4e-3, 500)
+    for wc in (nonlinear_contact(CONV, LAM), nonlinear_contact(CONV, LAM, ContactParameters(contact_angle_term=False)),
+               linear_contact(CONV, LAM)):
+        dF, dM = wc.correction_forces(y, psi, yd, psid, 25.0, kappa, LAM)
+        fy, mz = wc.generalised_forces(y, psi, yd, psid, 25.0, kappa)
+        ly, lm = linear_wheelset_forces(CONV, LAM, y, psi, yd, psid, 25.0, kappa)
+        np.testing.assert_allclose(dF, fy - ly, rtol=0, atol=1e-9 * np.abs(ly).max())
+        np.testing.assert_allclose(dM, mz - lm, rtol=0, atol=1e-9 * np.abs(lm).max())
+
+
 def test_contact_parameters_report_every_problem():
     with pytest.raises(ParameterError) as err:
         WheelsetContact(CONV, LinearGeometry(LAM, 0.72), ContactParameters(friction=-1, flange_stiffness=0))

@@ -568,6 +568,29 @@ class WheelsetContact:
             lateral = lateral - np.sign(y) * c.flange_stiffness * np.maximum(np.abs(y) - p.flange_clearance, 0.0)
         return lateral, 2.0 * p.a0 * fx
 
+    def correction_forces(self, y, psi, ydot, psidot, speed, curvature, conicity):
+        """(F_y, M_z) of :meth:`generalised_forces` less the linear ones of :func:`linear_wheelset_forces` at
+        ``conicity`` [N, N*m], in one pass (the time integrator's inner loop; equal to the difference of the
+        two to rounding, tested)."""
+        p, c = self.params, self.contact
+        common = p.a0 * psidot / speed + p.a0 * curvature
+        xi_lin = (conicity / p.r0) * y + common
+        xi_x = self.geometry.rolling_radius_difference(y) * (0.5 / p.r0) + common
+        xi_y = ydot / speed - psi
+        fx, fy = -p.f11 * xi_x, -p.f22 * xi_y
+        if self.saturation:
+            eps = shen_hedrick_elkins_factor(np.hypot(fx, fy) * (1.0 / (c.friction * self.Q)))
+            lateral = 2.0 * fy * (eps - 1.0)
+            yaw = 2.0 * p.a0 * (eps * fx + p.f11 * xi_lin)
+        else:
+            lateral = np.zeros_like(fy)
+            yaw = 2.0 * p.a0 * p.f11 * (xi_lin - xi_x)
+        if self._angle_term:
+            lateral = lateral - self.Q * self.geometry.contact_angle_difference(y)
+        if self.flange:
+            lateral = lateral - np.sign(y) * c.flange_stiffness * np.maximum(np.abs(y) - p.flange_clearance, 0.0)
+        return lateral, yaw
+
 
 def safety_summary(forces: WheelsetContactForces, contact: ContactParameters, sample_time: float | None = None,
                    leading: int = 0) -> dict:

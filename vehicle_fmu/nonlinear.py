@@ -49,7 +49,7 @@ import scipy.linalg
 
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 
-from .contact import ContactParameters, WheelsetContact, linear_contact, linear_wheelset_forces, nonlinear_contact
+from .contact import ContactParameters, WheelsetContact, linear_contact, nonlinear_contact
 from .state_space import discretise_foh, force_input_matrix, state_matrix
 from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
 from .topology import N_DOF
@@ -90,10 +90,8 @@ class ContactCorrection:
         """
         if Z.ndim == 3:
             curvature, alignment = curvature[:, None], alignment[:, None]
-        y_rel = Z[0] - alignment
-        fy, mz = self.contact.generalised_forces(y_rel, Z[1], Z[2], Z[3], self.speed, curvature)
-        ly, lm = linear_wheelset_forces(self.params, self.conicity, y_rel, Z[1], Z[2], Z[3], self.speed, curvature)
-        return np.stack((fy - ly, mz - lm))
+        return np.stack(self.contact.correction_forces(Z[0] - alignment, Z[1], Z[2], Z[3], self.speed, curvature,
+                                                       self.conicity))
 
     def steps(self) -> np.ndarray:
         """Finite-difference steps for y [m], psi [rad], y' [m/s], psi' [rad/s]."""
