@@ -8,7 +8,7 @@ Run:  python benchmarks/bench_nonlinear.py [--vehicles conventional model-1-set-
    friction coefficient and conicity, beside the linear critical speed and the time it takes.
    Target (issue 12): one vehicle's nonlinear critical speed in < 60 s on this machine.
 2. Cost of one integration step, h = 2 ms, conventional vehicle at 300 km/h: the nonlinear integrator
-   (vehicle_fmu.nonlinear) against the linear VehicleSimulator.step, as a ratio.
+   (vehicle_fmu.nonlinear) against the linear VehicleSimulator.step, as a ratio (best of 5, alternating).
 """
 from __future__ import annotations
 
@@ -39,24 +39,27 @@ from vehicle_fmu.time_domain import FREE, VehicleSimulator  # noqa: E402
 KMH = 1 / 3.6
 
 
-def step_cost(n_steps=1500, h=2e-3):
+def step_cost(n_steps=1000, h=2e-3, repeat=5):
+    """Best-of-``repeat`` time of one step [us], linear VehicleSimulator and nonlinear integrator alternating."""
     params = vehicle_parameters("conventional")
     model = build_vehicle(params, "free")
     v = 300 * KMH
-    sim = VehicleSimulator(params, v, 0.1, initial_joint_b=FREE)
-    sim.x = initial_disturbance(params, 3e-3)
-    sim.step(h)  # builds the configuration cache
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
-        sim.step(h)
-    t_lin = (time.perf_counter() - t0) / n_steps
-    it = NonlinearVehicleIntegrator(model, v, 0.1, nonlinear_contact(params, 0.1), h, relinearise_tolerance=None)
-    it.set_state(initial_disturbance(params, 3e-3))
-    it.step()
-    t0 = time.perf_counter()
-    it.run(n_steps)
-    t_nl = (time.perf_counter() - t0) / n_steps
-    return {"linear_step_us": t_lin * 1e6, "nonlinear_step_us": t_nl * 1e6, "ratio": t_nl / t_lin}
+    best_lin = best_nl = float("inf")
+    for _ in range(repeat):
+        sim = VehicleSimulator(params, v, 0.1, initial_joint_b=FREE)
+        sim.x = initial_disturbance(params, 3e-3)
+        sim.step(h)  # builds the configuration cache
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            sim.step(h)
+        best_lin = min(best_lin, (time.perf_counter() - t0) / n_steps)
+        it = NonlinearVehicleIntegrator(model, v, 0.1, nonlinear_contact(params, 0.1), h, relinearise_tolerance=None)
+        it.set_state(initial_disturbance(params, 3e-3))
+        it.step()
+        t0 = time.perf_counter()
+        it.run(n_steps)
+        best_nl = min(best_nl, (time.perf_counter() - t0) / n_steps)
+    return {"linear_step_us": best_lin * 1e6, "nonlinear_step_us": best_nl * 1e6, "ratio": best_nl / best_lin}
 
 
 def main(argv=None):
