@@ -18,7 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -75,7 +74,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     contact = ContactParameters(friction=args.friction, contact_angle_term=not args.no_contact_angle)
     results, figures = [], {"critical_speed": []}
-    rep = conicity_report(vehicle_parameters(args.vehicles[0]), args.conicity, contact, [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3])
+    rep = conicity_report(vehicle_parameters(args.vehicles[0]), args.conicity, contact,
+                          [1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3])
     figures["equivalent_conicity"] = rep
     print("equivalent conicity (harmonic balance) at 1..6 mm: "
           + ", ".join(f"{v:.3f}" for v in rep["equivalent_conicity"])
@@ -99,7 +99,8 @@ def main(argv=None):
                  "met": t_nl < 60.0}
         figures["critical_speed"].append(entry)
         vtxt = "none (died out at the start speed)" if v_nl is None else f"{v_nl:.1f} km/h"
-        floor = "" if r.floor_speed is None else f", {r.bifurcation}; amplitude floor reached at {r.floor_speed / KMH:.1f} km/h"
+        floor = ("" if r.floor_speed is None
+                 else f", {r.bifurcation}; amplitude floor reached at {r.floor_speed / KMH:.1f} km/h")
         print(f"{preset:15s} joint B {args.joint_b}: nonlinear critical speed {vtxt} "
               f"(linear {lin.critical_speed_kmh} km/h{floor}), {len(r.stages)} stages, {t_nl:.1f} s "
               f"(linear {t_lin * 1e3:.0f} ms); target < 60 s: {'met' if t_nl < 60 else 'NOT met'}")

@@ -241,8 +241,10 @@ def test_small_amplitude_behaviour_equals_the_linear_model():
     for j in range(4):
         z_p, z_m = np.zeros(4), np.zeros(4)
         z_p[j], z_m[j] = e[j], -e[j]
-        dn = (np.array(wc.generalised_forces(*z_p, v, 0.0)) - np.array(wc.generalised_forces(*z_m, v, 0.0))) / (2 * e[j])
-        dl = (np.array(linear_wheelset_forces(CONV, LAM, *z_p, v)) - np.array(linear_wheelset_forces(CONV, LAM, *z_m, v))) / (2 * e[j])
+        dn = (np.array(wc.generalised_forces(*z_p, v, 0.0))
+              - np.array(wc.generalised_forces(*z_m, v, 0.0))) / (2 * e[j])
+        dl = (np.array(linear_wheelset_forces(CONV, LAM, *z_p, v))
+              - np.array(linear_wheelset_forces(CONV, LAM, *z_m, v))) / (2 * e[j])
         np.testing.assert_allclose(dn, dl, rtol=1e-6, atol=1e-6 * np.abs(dl).max())
     model = build_vehicle(CONV, "free")
     assert np.linalg.eigvals(state_matrix(model, v, LAM)).real.max() > 0  # 300 km/h > 282.6 km/h critical

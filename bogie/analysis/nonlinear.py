@@ -249,9 +249,9 @@ def nonlinear_transition(model, conicity: float, route=None, speed: float = 20.0
     A dynamic run at ``speed`` from rest on the straight; the route forces of
     :func:`bogie.analysis.transition.curve_forcing` (local-frame elastic force, curving creep force, cant
     deficiency; interpolated from a 0.5 m grid) are held over each step; like the kinematic analysis of Li,
-    Eq. (2-24), the run leaves out the local frames' rates. The integrator is :class:`vehicle_fmu.nonlinear.NonlinearVehicleIntegrator`
-    (re-linearised); the linear run uses the same integrator with the linear contact (the exact
-    discretisation of the thesis's model).
+    Eq. (2-24), the run leaves out the local frames' rates. The integrator is
+    :class:`vehicle_fmu.nonlinear.NonlinearVehicleIntegrator` (re-linearised); the linear run uses the same
+    integrator with the linear contact (the exact discretisation of the thesis's model).
 
     Parameters
     ----------
@@ -642,7 +642,8 @@ def plot_bifurcation(results, path, title=""):
     """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
 
     The stages on which the cycle persisted form the branch; the nonlinear (solid) and linear (dashed)
-    critical speeds are marked, and the amplitude floor's speed (dotted) where it differs. ``results`` is a BifurcationResult or a list of them.
+    critical speeds are marked, and the amplitude floor's speed (dotted) where it differs. ``results`` is a
+    BifurcationResult or a list of them.
     """
     from .plots import _plt, _save
 
