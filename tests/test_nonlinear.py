@@ -13,7 +13,9 @@ from bogie.analysis.nonlinear import (
     hunting_amplitude,
     oscillation_frequency,
     initial_disturbance,
+    nonlinear_critical_speed,
     nonlinear_steady_curving,
+    plot_bifurcation,
     nonlinear_transition,
 )
 from bogie.analysis.transition import kinematic_transition, thesis_transition_route
@@ -425,6 +427,27 @@ def test_limit_cycle_persists_from_two_disturbances():
     assert a.amplitude > CONV.flange_clearance and a.max_flange_force > 0  # a flange-contact cycle
     np.testing.assert_allclose(b.wheelset_amplitudes, a.wheelset_amplitudes, rtol=0.01)
     assert abs(b.frequency - a.frequency) <= 0.1
+
+
+def test_decelerating_run_brackets_the_end_of_the_hunting_branch(tmp_path):
+    # the stepped decelerating run on the conventional vehicle (lambda = 0.1): above the linear critical speed
+    # (282.6 km/h, Li, thesis, Table 3.5 vehicle) the small hunting cycle persists, and it shrinks below the
+    # 0.1 mm floor before the linear critical speed is reached from above, so the bifurcation is classified
+    # supercritical and the nonlinear critical speed is the linear one (coarse settings: 10 km/h steps,
+    # 5 km/h bracket; the full computation is in benchmarks/bench_nonlinear.py).
+    model = build_vehicle(CONV, "free")
+    r = nonlinear_critical_speed(model, LAM, start_speed=300 * KMH, speed_step=10 * KMH, speed_tolerance=5 * KMH,
+                                 stage_duration=2.0, window=0.5, first_stage_duration=3.0)
+    v_lin = r.linear_critical_speed
+    assert v_lin == pytest.approx(282.6 * KMH, abs=0.1 * KMH)
+    persisting = [st.speed for st in r.stages if st.persists]
+    dying = [st.speed for st in r.stages if not st.persists]
+    assert persisting and dying
+    assert r.floor_speed == min(persisting) and r.floor_speed >= v_lin
+    assert r.bifurcation == "supercritical" and r.nonlinear_critical_speed == v_lin
+    assert min(persisting) - max(d for d in dying if d < min(persisting)) <= 5 * KMH
+    png = plot_bifurcation(r, tmp_path / "bifurcation.png")
+    assert png.stat().st_size > 0
 
 
 def test_aitken_amplitude_extrapolation():
