@@ -227,6 +227,16 @@ def test_vehicle_simulator_with_nonlinear_contact():
     assert np.abs(nonlin.x[0]) < params.flange_clearance < np.abs(linear.x[0])  # the tread holds it (Sec. 3.5)
     q = nonlin.contact_quantities()
     assert q.derailment_quotient.shape == (4,) and np.all(q.flange == 0.0)
+    # substeps: 2 communication steps of 10 ms in 5 substeps are 10 steps of 2 ms (the same arithmetic)
+    a = NonlinearVehicleSimulator(params, v, LAM, ContactParameters(), substeps=5, initial_joint_b=FREE)
+    b = NonlinearVehicleSimulator(params, v, LAM, ContactParameters(), initial_joint_b=FREE)
+    for sim in (a, b):
+        sim.set_inputs(curve_inputs(params, R), [0, 0, 0, 0], [0.0] * 4)
+    for _ in range(2):
+        a.step(0.01)
+    for _ in range(10):
+        b.step(0.002)
+    assert np.abs(a.x - b.x).max() <= 1e-12 * np.abs(b.x).max()
 
 
 def test_small_amplitude_behaviour_equals_the_linear_model():

@@ -447,10 +447,18 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     contact : ContactParameters or None
         The nonlinear contact's parameters; None gives the linear model, and then every step is exactly
         (bit for bit) the linear simulator's.
+    substeps : int
+        Internal steps per communication step with the contact (inputs held over all of them): the plain
+        scheme is first order with numerical damping of flange impacts at low speed when h is long against
+        the flange's period (~60 ms), see the module docstring; e.g. 5 substeps of a 10 ms step.
     """
 
-    def __init__(self, params, speed, conicity, contact: ContactParameters | None = None, **kwargs):
+    def __init__(self, params, speed, conicity, contact: ContactParameters | None = None, substeps: int = 1,
+                 **kwargs):
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
         super().__init__(params, speed, conicity, **kwargs)
+        self.substeps = substeps
         self.contact_parameters = contact
         self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
@@ -476,6 +484,13 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         """Advance one communication step of ``h`` seconds with the inputs held (see the class docstring)."""
         if self.correction is None:
             return super().step(h)
+        if self.substeps == 1:
+            return self._contact_step(h)
+        hs = h / self.substeps
+        for _ in range(self.substeps):
+            self._contact_step(hs)
+
+    def _contact_step(self, h: float):
         cfg = self._configuration(h)
         stepper = self._stepper(cfg, h)
         curvature, alignment = self._wheelset_inputs()
