@@ -48,7 +48,8 @@ CONTACT_PARAMETER_SOURCES = {
     "tread_exponent": "chosen: cubic growth of the rolling radius towards the flange root (the contact angle and "
                       "rolling radius are smooth at the centre, so the small-amplitude model is the thesis's)",
     "contact_angle_term": "the lateral component of the wheel loads on the contact angles (the 'gravitational "
-                          "stiffness', e.g. Iwnicki (ed.), Handbook of Railway Vehicle Dynamics, 2006, ch. 7)",
+                          "stiffness' of the wheelset, e.g. A. H. Wickens, Fundamentals of Rail Vehicle "
+                          "Dynamics, Swets & Zeitlinger, 2003)",
 }
 
 
@@ -116,8 +117,8 @@ def static_wheel_load(params) -> float:
 def nadal_limit(flange_angle: float, friction: float) -> float:
     """Nadal's limit of the derailment quotient Y/Q [-].
 
-    Y/Q = (tan gamma - mu) / (1 + mu tan gamma) (M. J. Nadal, 1896; e.g. EN 14363 background,
-    Iwnicki (ed.), Handbook of Railway Vehicle Dynamics, 2006, ch. 8).
+    Y/Q = (tan gamma - mu) / (1 + mu tan gamma) (M. J. Nadal, 1896: the limit of flange climbing behind the
+    derailment criteria of e.g. EN 14363).
 
     Parameters
     ----------
@@ -339,8 +340,8 @@ def equivalent_conicity(geometry: ContactGeometry, amplitudes, n_points: int = 2
 
         lambda_eq(A) = 1/(pi A) int_0^{2 pi} Delta r(A sin t)/2 sin t dt
 
-    (the first-harmonic (describing-function) definition, e.g. UIC 519 discusses it beside the
-    quasi-linearised ones). Integrated by the trapezoidal rule on ``n_points`` equally spaced phases
+    (the first-harmonic, describing-function definition; UIC 519 standardises the determination of the
+    equivalent conicity by related linearisations). Integrated by the trapezoidal rule on ``n_points`` equally spaced phases
     (spectrally accurate for a periodic integrand).
 
     Parameters
