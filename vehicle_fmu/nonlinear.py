@@ -1,0 +1,539 @@
+"""Time integration of the vehicle with nonlinear wheel-rail contact (issue 12).
+
+Method: **exponential integrator with an implicit first-order-hold contact correction** (an exponential
+trapezoidal rule, "ETD2" of Cox & Matthews, J. Comput. Phys. 176 (2002) 430-455, made implicit). The
+equations are split into the linear model of the thesis and a correction on the wheelsets::
+
+    x' = A x + B_u u + B_c dQ(x, u),       dQ = Q_nonlinear(x, u) - Q_linear(x, u)
+
+A (34 x 34) is the linear state matrix at the speed and small-amplitude conicity (it holds the stiff creep
+damping 2 f22 / v), dQ the 2 n_w contact forces (lateral force, yaw moment of each wheelset) of the
+nonlinear contact (:class:`vehicle_fmu.contact.WheelsetContact`) less the thesis's linear ones. Over a step
+of h the linear part is integrated exactly (matrix exponential) and dQ is taken linear in time between its
+values at the start and the end of the step::
+
+    x[k+1] = Phi x[k] + Gamma_u u[k] + (Gamma0 - Gamma1) dQ[k] + Gamma1 dQ[k+1]
+
+(Phi = e^{Ah}, Gamma0, Gamma1 the zero- and first-order-hold integrals of :func:`discretise_foh`). The end
+value dQ[k+1] = dQ(x[k+1]) makes the step implicit; it depends only on the 4 n_w wheelset coordinates and
+rates z = S x, so each step solves the 16-unknown system z = S x_pred + S Gamma1 dQ(z) by Newton's method
+with a finite-difference Jacobian (block-diagonal over the wheelsets, one batched evaluation).
+
+**Re-linearisation** (default of :class:`NonlinearVehicleIntegrator`): the same equations are written as
+x' = (A + B_c J_ref S) x + B_u u + B_c (dQ - J_ref z) with J_ref the contact's Jacobian at a recent state,
+renewed (one matrix exponential) when the Jacobian has moved by more than :data:`RELINEARISE_TOLERANCE`.
+The stiff part of the contact (the flange spring, the creep damping that saturation removes at low speed)
+is then integrated exactly and the implicit correction only carries the slowly varying remainder.
+
+Properties:
+
+- with the linear contact dQ = 0 and the step is the exact discretisation of the linear model: the
+  integrator follows :class:`vehicle_fmu.time_domain.VehicleSimulator` to 1e-12 of the response (rounding of
+  two matrix exponentials; tested), and :class:`NonlinearVehicleSimulator` without a contact model *is* the
+  linear simulator, bit for bit (tested);
+- stable at any h in the stiff limit (creep damping of A far larger than 1/h): the plain scheme then
+  reduces to implicit Euler on the slow part, never a small-step explicit loop;
+- step-size convergence (tests/test_nonlinear.py, errors against a 0.25 ms reference over 0.3 s): on a
+  hunting transient at 320 km/h (plain scheme) the error falls ~3.4x a halving (second order); on a curve
+  entry at 40 km/h onto R = 150 m with repeated flange impacts, where the plain scheme degrades to first
+  order with numerical damping of the flange bounce (errors 7.0, 5.0, 3.6, 1.6 mm at h = 4, 2, 1, 0.5 ms),
+  the re-linearised one gives 1.7, 0.42, 0.16, 0.07 mm (4x, 2.7x, 2.3x a halving; the flange force is only
+  continuous, so second order is not reached across impacts).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+
+from bogie_core.errors import InstabilityError, ModelError, ParameterError
+
+from .contact import ContactParameters, WheelsetContact, linear_contact, nonlinear_contact
+from .state_space import discretise_foh, force_input_matrix, state_matrix
+from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
+from .topology import N_DOF
+
+NEWTON_TOLERANCE = 1e-10   # relative residual of the wheelset coordinates at which Newton stops [-]
+NEWTON_MAX_ITERATIONS = 25
+RELINEARISE_TOLERANCE = 0.1  # relative Jacobian change that triggers a new linearisation [-]
+# relative Newton step below which dQ is updated from its Jacobian instead of evaluated again [-]: the error
+# is second order in the step, ~1e-8 relative; measured on a hunting run, the states move by 8e-10 of their
+# size against the fully converged Newton solution, far below the step's truncation error
+LINEAR_UPDATE_TOLERANCE = 1e-4
+
+
+class ContactCorrection:
+    """dQ = Q_nonlinear - Q_linear on each wheelset, and its block-diagonal Jacobian.
+
+    Parameters
+    ----------
+    contact : WheelsetContact
+        The nonlinear contact.
+    conicity : float
+        The linear model's conicity lambda [-] (the small-amplitude conicity of ``contact``).
+    speed : float
+        v [m/s], > 0.
+    """
+
+    def __init__(self, contact: WheelsetContact, conicity: float, speed: float):
+        self.contact = contact
+        self.params = contact.params
+        self.conicity = float(conicity)
+        self.speed = float(speed)
+
+    def __call__(self, Z, curvature, alignment):
+        """(dF_y, dM_z) [N, N*m] for Z = (y, psi, y', psi') of each wheelset.
+
+        Parameters
+        ----------
+        Z : ndarray (4, n_w) or (4, n_w, k)
+            Wheelset lateral displacement (from its local frame) [m], yaw [rad] and their rates.
+        curvature, alignment : ndarray (n_w,)
+            Track curvature [1/m] and alignment (track-centre offset) [m] at each wheelset.
+        """
+        if Z.ndim == 3:
+            curvature, alignment = curvature[:, None], alignment[:, None]
+        return np.stack(self.contact.correction_forces(Z[0] - alignment, Z[1], Z[2], Z[3], self.speed, curvature,
+                                                       self.conicity))
+
+    def steps(self) -> np.ndarray:
+        """Finite-difference steps for y [m], psi [rad], y' [m/s], psi' [rad/s]."""
+        v = self.speed
+        return np.array([1e-8, 1e-8, 1e-8 * v, 1e-8 * v / self.params.a0])
+
+    def jacobian_scales(self) -> np.ndarray:
+        """Typical size of each entry of d(dQ)/dZ, shape (2, 4) (rows F_y, M_z; columns y, psi, y', psi').
+
+        The flange stiffness and the linear model's creep coefficients (Li, thesis, Eq. 2-13):
+        F_y: k_f, 2 f22, 2 f22 / v, 2 a0 f22 / v; M_z: 2 a0 f11 lambda / r0, 2 a0 f11, 2 a0 f11 / v,
+        2 a0^2 f11 / v.
+        """
+        p, v = self.params, self.speed
+        kf = self.contact.contact.flange_stiffness
+        return np.array([[kf, 2 * p.f22, 2 * p.f22 / v, 2 * p.a0 * p.f22 / v],
+                         [2 * p.a0 * p.f11 * self.conicity / p.r0, 2 * p.a0 * p.f11, 2 * p.a0 * p.f11 / v,
+                          2 * p.a0 ** 2 * p.f11 / v]])
+
+    def value_and_jacobian(self, Z, curvature, alignment):
+        """dQ (2, n_w) and d(dQ)/dZ (2, 4, n_w) (forward differences, one batched evaluation)."""
+        d = self.steps()
+        nw = Z.shape[1]
+        batch = np.repeat(Z[:, :, None], 5, axis=2)  # (4, n_w, 5): column 0 the point, j+1 perturbs row j
+        batch[np.arange(4), :, np.arange(1, 5)] += d[:, None]
+        F = self(batch, curvature, alignment)  # (2, n_w, 5)
+        J = (F[:, :, 1:] - F[:, :, :1]) / d[None, None, :]  # (2, n_w, 4)
+        return F[:, :, 0], np.transpose(J, (0, 2, 1)).reshape(2, 4, nw)
+
+
+def _zero_order_hold(A, B, h):
+    """int_0^h e^{As} ds B (n, m) from one matrix exponential of [[A, B], [0, 0]] h (Van Loan)."""
+    n, m = B.shape
+    if m == 0:
+        return np.zeros((n, 0))
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = A * h
+    aug[:n, n:] = B * h
+    return scipy.linalg.expm(aug)[:n, n:]
+
+
+class ImplicitContactStepper:
+    """One step of the implicit exponential integrator (see the module docstring).
+
+    The system x' = A x + B_u u + B_c dQ(z), z = S x, is integrated as::
+
+        x' = A_ref x + B_u u + B_c g(z),   A_ref = A + B_c J_ref S,   g(z) = dQ(z) - J_ref z
+
+    exactly the same equations for any J_ref. J_ref = 0 is the plain scheme; with a
+    ``relinearise_tolerance`` J_ref follows the contact's Jacobian: whenever the Jacobian at the end of a step
+    differs from J_ref by more than the tolerance (relative to :meth:`ContactCorrection.jacobian_scales`) it
+    becomes the new J_ref and the step matrices are recomputed (one matrix exponential). The stiff part of
+    the contact (flange spring, creep damping reduced by saturation at low speed) is then in the exactly
+    integrated part and g stays slowly varying, so the implicit first-order hold is accurate to second
+    order instead of degrading to implicit Euler.
+
+    Parameters
+    ----------
+    A : ndarray (2n, 2n)
+        Linear state matrix.
+    force_input : ndarray (2n, n)
+        State rates per unit generalised force (:func:`vehicle_fmu.state_space.force_input_matrix`).
+    h : float
+        Step [s].
+    wheelset_dofs : sequence of (int, int)
+        (y, psi) coordinate index of each wheelset.
+    input_matrix : ndarray (2n, m), optional
+        B_u of the inputs u, held over each step (zero-order hold); default none.
+    relinearise_tolerance : float or None
+        See above; None keeps J_ref = 0.
+    """
+
+    def __init__(self, A, force_input, h, wheelset_dofs, input_matrix=None, relinearise_tolerance=None):
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ParameterError(f"step size must be > 0 s, got {h!r}")
+        n = A.shape[0] // 2
+        iy = np.array([w[0] for w in wheelset_dofs])
+        ipsi = np.array([w[1] for w in wheelset_dofs])
+        nw = len(iy)
+        self.n_wheelsets = nw
+        self.iy, self.ipsi = iy, ipsi
+        self.z_index = np.concatenate((iy, ipsi, n + iy, n + ipsi))  # Z rows y, psi, y', psi'
+        self.A = np.asarray(A, float)
+        self.Bc = force_input[:, np.concatenate((iy, ipsi))]  # columns: F_y of each wheelset, then M_z
+        self.Bu = np.zeros((2 * n, 0)) if input_matrix is None else np.asarray(input_matrix, float)
+        self.h = float(h)
+        self.relinearise_tolerance = relinearise_tolerance
+        # where the (2, 4, n_w) block Jacobian goes in the full (2 n_w, 4 n_w) one
+        i, j, w = np.meshgrid(np.arange(2), np.arange(4), np.arange(nw), indexing="ij")
+        self._j_rows, self._j_cols = (i * nw + w).reshape(-1), (j * nw + w).reshape(-1)
+        self._eye = np.eye(4 * nw)
+        self.J_ref = np.zeros((2, 4, nw))
+        self.relinearisations = 0
+        self._discretise()
+
+    def _full(self, J):
+        out = np.zeros((2 * self.n_wheelsets, 4 * self.n_wheelsets))
+        out[self._j_rows, self._j_cols] = J.reshape(-1)
+        return out
+
+    def _discretise(self):
+        Jf = self._full(self.J_ref)
+        A_ref = self.A.copy()
+        A_ref[:, self.z_index] += self.Bc @ Jf
+        Phi, G0, G1 = discretise_foh(A_ref, self.Bc, self.h)
+        self.Phi = Phi
+        self.Gamma_u = _zero_order_hold(A_ref, self.Bu, self.h)  # of the inputs
+        self.G_start = G0 - G1   # weight of g[k]
+        self.G_end = G1          # weight of g[k+1]
+        self.S_G_end = self.G_end[self.z_index]
+        self._Jref_full = Jf
+
+    def step(self, x, u, dQ_start, correction: ContactCorrection, curvature, alignment, dQ_guess=None):
+        """Advance x[k] -> x[k+1] with inputs u held; returns (x[k+1], dQ[k+1]).
+
+        Newton's method on r(z) = z - S x_pred - S Gamma1 g(z) with backtracking; the Jacobian (finite
+        differences, one batched evaluation) at each iterate that is not yet converged. It stops when
+        |r| <= :data:`NEWTON_TOLERANCE` times the scale of z (1 mm, 1 mrad and their rates at speed v as
+        floors).
+
+        Parameters
+        ----------
+        x : ndarray (2n,)
+        u : ndarray (m,) or None
+        dQ_start : ndarray (2, n_w)
+            dQ at x[k] and the inputs of this step.
+        dQ_guess : ndarray (2, n_w), optional
+            First guess of dQ[k+1] (e.g. extrapolated from the last two steps); default dQ[k].
+
+        Raises
+        ------
+        ModelError
+            Newton's method does not converge.
+        """
+        x_linear = self.Phi @ x
+        if u is not None and self.Gamma_u.shape[1]:
+            x_linear += self.Gamma_u @ u
+        return self.complete(x_linear, x[self.z_index], dQ_start, correction, curvature, alignment, dQ_guess)
+
+    def complete(self, x_linear, z_start, dQ_start, correction: ContactCorrection, curvature, alignment,
+                 dQ_guess=None):
+        """:meth:`step` from the linear part x_linear = Phi x[k] + Gamma_u u[k] computed elsewhere.
+
+        z_start are the wheelset coordinates of x[k] (``x[k][z_index]``). Used by
+        :class:`NonlinearVehicleSimulator`, whose linear part is the linear simulator's own step.
+        """
+        nw = self.n_wheelsets
+        Jr = self._Jref_full
+        x_pred = x_linear + self.G_start @ (dQ_start.reshape(-1) - Jr @ z_start)
+        z_pred = x_pred[self.z_index]
+        guess = dQ_start if dQ_guess is None else dQ_guess
+        SG = self.S_G_end
+        # first guess: g[k+1] from the guessed dQ with z from the prediction
+        z = z_pred + SG @ (guess.reshape(-1) - Jr @ z_pred)
+        scale = np.abs(z) + np.repeat(correction.steps() * 1e5, nw)
+
+        def residual(z):
+            F = correction(z.reshape(4, nw), curvature, alignment)
+            r = z - z_pred - SG @ (F.reshape(-1) - Jr @ z)
+            return F, r, np.max(np.abs(r) / scale)
+
+        # the Jacobian at the first guess; refreshed at the current iterate for every further Newton step
+        F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
+        r = z - z_pred - SG @ (F.reshape(-1) - Jr @ z)
+        norm = np.max(np.abs(r) / scale)
+        J_at_z = True
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            if norm <= NEWTON_TOLERANCE:
+                break
+            if not J_at_z:
+                F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
+            Jf = self._full(J)
+            dz = np.linalg.solve(self._eye - SG @ (Jf - Jr), r)
+            if np.max(np.abs(dz) / scale) <= LINEAR_UPDATE_TOLERANCE:
+                # a small last step: dQ follows from its Jacobian (the error is second order in dz, see
+                # LINEAR_UPDATE_TOLERANCE), saving an evaluation
+                z = z - dz
+                F = F - (Jf @ dz).reshape(F.shape)
+                break
+            # backtracking: the flange's kink and the creep saturation can make a full step overshoot
+            t = 1.0
+            for _ in range(8):
+                z_try = z - t * dz
+                trial = residual(z_try)
+                if trial[2] < norm:
+                    break
+                t *= 0.5
+            z = z_try
+            F, r, norm = trial
+            J_at_z = False
+        else:
+            raise ModelError(f"the implicit contact step did not converge in {NEWTON_MAX_ITERATIONS} Newton "
+                             f"iterations (h = {self.h:g} s, speed {correction.speed:g} m/s); try a smaller step")
+        x_new = x_pred + self.G_end @ (F.reshape(-1) - Jr @ z)
+        if self.relinearise_tolerance is not None:
+            # J of the last Newton step (within one Newton step of the solution): enough for a 10 % test
+            s = correction.jacobian_scales()[:, :, None]
+            if np.max(np.abs(J - self.J_ref) / s) > self.relinearise_tolerance:
+                self.J_ref = J.copy()
+                self.relinearisations += 1
+                self._discretise()
+        return x_new, F
+
+
+class NonlinearVehicleIntegrator:
+    """The 17-DOF vehicle with nonlinear contact on a straight or uniformly curved track (analysis use).
+
+    Equations: the linear model of :mod:`vehicle_fmu.assembly` in one joint-B state (levers condensed or
+    held as in ``model``), with a constant generalised force ``force`` (e.g. the curve terms
+    -E qbar + F_creep + F_cant of :mod:`vehicle_fmu.forcing`), plus the contact correction of
+    :class:`ContactCorrection`. Method: :class:`ImplicitContactStepper` (module docstring). Time is
+    t0 + n h.
+
+    Parameters
+    ----------
+    model : VehicleModel
+    speed : float
+        v [m/s], > 0.
+    conicity : float
+        Small-amplitude conicity lambda [-] of the linear part (that of ``contact``).
+    contact : WheelsetContact
+    h : float
+        Step [s].
+    force : ndarray (17,), optional
+        Generalised force [N, N*m], held (changed with :meth:`set_forcing`).
+    wheelset_curvature : ndarray (4,) or float
+        Curvature at each wheelset [1/m] (the contact's curvature creepage; the linear curving creep force
+        -2 a0^2 f11 kappa must be in ``force``).
+    divergence_limit : float
+        |wheelset lateral displacement| beyond which the run stops as diverging [m].
+    wheelset_dofs : sequence of (int, int), optional
+        (y, psi) coordinate index of each wheelset; default the vehicle's four. With it, ``model`` may be
+        any linear rail system with ``M``, ``C``, ``E``, ``G0`` and ``N(conicity)``
+        (e.g. :class:`vehicle_fmu.assembly.LinearRailSystem`, one wheelset on springs).
+    relinearise_tolerance : float or None
+        Of :class:`ImplicitContactStepper` (default :data:`RELINEARISE_TOLERANCE`; None: never).
+    """
+
+    def __init__(self, model, speed, conicity, contact: WheelsetContact, h, force=None, wheelset_curvature=0.0,
+                 divergence_limit=0.1, wheelset_dofs=None, relinearise_tolerance=RELINEARISE_TOLERANCE):
+        problems = []
+        for name, value in (("speed", speed), ("conicity", conicity), ("h", h)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                problems.append(f"{name} must be > 0, got {value!r}")
+        if problems:
+            raise ParameterError(problems)
+        self.model = model
+        self.speed = float(speed)
+        self.h = float(h)
+        A = state_matrix(model, speed, conicity)
+        Bf = force_input_matrix(model)
+        n = model.M.shape[0]
+        dofs = [(2 * i, 2 * i + 1) for i in range(4)] if wheelset_dofs is None else list(wheelset_dofs)
+        F = np.zeros(n) if force is None else np.asarray(force, float)
+        if F.shape != (n,):
+            raise ParameterError(f"force must have shape ({n},), got {F.shape}")
+        self._force = F.copy()
+        # the generalised force enters as held inputs (zero-order hold over each step)
+        self.stepper = ImplicitContactStepper(A, Bf, h, dofs, input_matrix=Bf,
+                                              relinearise_tolerance=relinearise_tolerance)
+        self.correction = ContactCorrection(contact, conicity, speed)
+        nw = len(dofs)
+        self.curvature = np.broadcast_to(np.asarray(wheelset_curvature, float), (nw,)).copy()
+        self.alignment = np.zeros(nw)
+        self.divergence_limit = float(divergence_limit)
+        self.x = np.zeros(2 * n)
+        self._dQ = self._dQ_previous = None
+        self.steps_taken = 0
+
+    @property
+    def time(self) -> float:
+        """Time since the start or the last :meth:`set_state`, steps_taken * h [s]."""
+        return self.steps_taken * self.h
+
+    def _wheelset_z(self, x):
+        return x[self.stepper.z_index].reshape(4, -1)
+
+    def step(self):
+        """Advance one step of h."""
+        if self._dQ is None:
+            self._dQ = self.correction(self._wheelset_z(self.x), self.curvature, self.alignment)
+        guess = None if self._dQ_previous is None else 2.0 * self._dQ - self._dQ_previous
+        self._dQ_previous = self._dQ
+        self.x, self._dQ = self.stepper.step(self.x, self._force, self._dQ, self.correction, self.curvature,
+                                             self.alignment, guess)
+        self.steps_taken += 1
+        if not np.abs(self.x[self.stepper.iy]).max() <= self.divergence_limit:
+            raise InstabilityError(f"wheelset lateral displacement beyond {self.divergence_limit:g} m at "
+                                   f"{self.speed:g} m/s")
+
+    def set_forcing(self, force=None, wheelset_curvature=None, alignment=None):
+        """Change the held generalised force (17,) [N, N*m], the wheelsets' curvature [1/m] or alignment [m]
+        from the next step on (e.g. along a route)."""
+        if force is not None:
+            F = np.asarray(force, float)
+            if F.shape != self._force.shape:
+                raise ParameterError(f"force must have shape {self._force.shape}, got {F.shape}")
+            self._force = F.copy()
+        if wheelset_curvature is not None:
+            self.curvature = np.broadcast_to(np.asarray(wheelset_curvature, float), self.curvature.shape).copy()
+        if alignment is not None:
+            self.alignment = np.broadcast_to(np.asarray(alignment, float), self.alignment.shape).copy()
+        self._dQ = self._dQ_previous = None  # dQ at the start of the next step sees the new inputs
+
+    def set_state(self, x):
+        """Set the state [q, q'] (34,) [m, rad, m/s, rad/s] (time restarts at 0)."""
+        self.x = np.array(x, dtype=float)
+        self._dQ = self._dQ_previous = None
+        self.steps_taken = 0
+
+    def run(self, n_steps: int, record_every: int = 1) -> np.ndarray:
+        """Take ``n_steps`` steps; return the states after every ``record_every``-th step, (m, 34).
+
+        Row j is the state at t = (j + 1) * record_every * h after the start of this call.
+        """
+        out = np.empty((n_steps // record_every, self.x.size))
+        j = 0
+        for k in range(1, n_steps + 1):
+            self.step()
+            if k % record_every == 0:
+                out[j] = self.x
+                j += 1
+        return out
+
+    def contact_forces(self, x=None):
+        """The contact quantities (:class:`vehicle_fmu.contact.WheelsetContactForces`) at state x."""
+        x = self.x if x is None else np.asarray(x, float)
+        Z = self._wheelset_z(x)
+        return self.correction.contact.forces(Z[0] - self.alignment, Z[1], Z[2], Z[3], self.speed, self.curvature)
+
+
+class NonlinearVehicleSimulator(VehicleSimulator):
+    """:class:`vehicle_fmu.time_domain.VehicleSimulator` with the nonlinear contact (the vehicle FMU's physics
+    for ``contact = nonlinear``).
+
+    Each step is the linear simulator's own step (exact discretisation of the current joint-B configuration
+    with the route inputs held, lever logic and all) completed by the implicit contact correction of
+    :class:`ImplicitContactStepper` (module docstring) on the same configuration's state matrix (plain scheme,
+    J_ref = 0, one stepper cached per configuration and step size, like the linear matrices). The wheelsets'
+    creepages see the route's curvature and alignment inputs; the cross-level input acts through the linear
+    model's term (Li, thesis, Eq. 2-13c) only. After the correction the lever angles and pin
+    forces are re-evaluated at the corrected state; a lever's locking test within the step itself sees the
+    linear prediction (it acts from the next step, as in the linear simulator).
+
+    Parameters
+    ----------
+    params, speed, conicity, initial_joint_b, lock_tolerance, divergence_limit :
+        As :class:`VehicleSimulator` (``conicity`` is the small-amplitude conicity).
+    contact : ContactParameters or None
+        The nonlinear contact's parameters; None gives the linear model, and then every step is exactly
+        (bit for bit) the linear simulator's.
+    substeps : int
+        Internal steps per communication step with the contact (inputs held over all of them): the plain
+        scheme is first order with numerical damping of flange impacts at low speed when h is long against
+        the flange's period (~60 ms), see the module docstring; e.g. 5 substeps of a 10 ms step.
+    """
+
+    def __init__(self, params, speed, conicity, contact: ContactParameters | None = None, substeps: int = 1,
+                 **kwargs):
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise ParameterError(f"substeps must be an integer >= 1, got {substeps!r}")
+        super().__init__(params, speed, conicity, **kwargs)
+        self.substeps = substeps
+        self.contact_parameters = contact
+        self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
+        self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
+        self._steppers = {}
+        self._dQ = np.zeros((2, 4))
+        # state rates per unit (F_y w1..w4, M_z w1..w4): the same in every joint-B configuration
+        self._contact_input = force_input_matrix(self.model)[:, np.r_[0:8:2, 1:8:2]]
+
+    def _stepper(self, cfg, h):
+        # one stepper per configuration object of the linear simulator's cache (which keeps them alive)
+        key = (id(cfg), h)
+        entry = self._steppers.get(key)
+        if entry is None:
+            entry = (cfg, ImplicitContactStepper(cfg["A"], cfg["B"], h, [(2 * i, 2 * i + 1) for i in range(4)]))
+            self._steppers[key] = entry
+        return entry[1]
+
+    def _wheelset_inputs(self):
+        u = self._u
+        return u[INPUT_VECTOR_SLICES["curvature_w"]], u[INPUT_VECTOR_SLICES["alignment"]]
+
+    def step(self, h: float):
+        """Advance one communication step of ``h`` seconds with the inputs held (see the class docstring)."""
+        if self.correction is None:
+            return super().step(h)
+        if self.substeps == 1:
+            return self._contact_step(h)
+        hs = h / self.substeps
+        for _ in range(self.substeps):
+            self._contact_step(hs)
+
+    def _contact_step(self, h: float):
+        cfg = self._configuration(h)
+        stepper = self._stepper(cfg, h)
+        curvature, alignment = self._wheelset_inputs()
+        z_start = self.x[stepper.z_index]
+        dQ_start = self.correction(z_start.reshape(4, -1), curvature, alignment)
+        limit = self.divergence_limit
+        self.divergence_limit = math.inf  # the linear prediction is not the state: test after the correction
+        try:
+            super().step(h)
+        finally:
+            self.divergence_limit = limit
+        self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, curvature, alignment)
+        if self._rate_inputs is not None:
+            self._update_levers(*self._rate_inputs)
+        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:
+            raise InstabilityError(self._instability_message(cfg))
+
+    @property
+    def xdot(self) -> np.ndarray:
+        """State rates at the end of the last step, the contact correction included."""
+        xd = VehicleSimulator.xdot.fget(self)
+        if self.correction is None:
+            return xd
+        return xd + self._contact_input @ self._dQ.reshape(-1)
+
+    def contact_quantities(self):
+        """Contact forces, flange force and flag, wheel forces Y and Q of every wheelset at the current state
+        (:class:`vehicle_fmu.contact.WheelsetContactForces`; the linear contact when ``contact`` is None)."""
+        wc = self.wheelset_contact or linear_contact(self.params, self.conicity)
+        curvature, alignment = self._wheelset_inputs()
+        n = N_DOF
+        x = self.x
+        return wc.forces(x[0:8:2] - alignment, x[1:8:2], x[n:n + 8:2], x[n + 1:n + 8:2], self.speed, curvature)
+
+    def get_state(self) -> dict:
+        state = super().get_state()
+        state["contact_dQ"] = self._dQ.copy()
+        return state
+
+    def set_state(self, state: dict):
+        super().set_state(state)
+        self._dQ = np.array(state.get("contact_dQ", np.zeros((2, 4))), dtype=float)
+
+
+__all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NonlinearVehicleSimulator",
+           "NEWTON_TOLERANCE", "RELINEARISE_TOLERANCE"]
