@@ -18,7 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -26,16 +25,15 @@ from bogie.analysis.nonlinear import (  # noqa: E402
     conicity_report,
     initial_disturbance,
     nonlinear_critical_speed,
-    plot_bifurcation,
 )
+from bogie.analysis.plots import plot_bifurcation
 from bogie.analysis.stability import critical_speed  # noqa: E402
+from bogie.units import KMH  # noqa: E402
 from vehicle_fmu.assembly import build_vehicle  # noqa: E402
 from vehicle_fmu.contact import ContactParameters, nonlinear_contact  # noqa: E402
 from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator  # noqa: E402
 from vehicle_fmu.parameters import vehicle_parameters  # noqa: E402
 from vehicle_fmu.time_domain import FREE, VehicleSimulator  # noqa: E402
-
-KMH = 1 / 3.6
 
 
 def step_cost(n_steps=1000, h=2e-3, repeat=5):
@@ -90,9 +88,10 @@ def main(argv=None):
         t_nl = time.perf_counter() - t0
         results.append(r)
         v_nl = None if r.nonlinear_critical_speed is None else r.nonlinear_critical_speed / KMH
+        v_lin = None if lin.critical_speed is None else round(lin.critical_speed / KMH, 1)
         entry = {"vehicle": preset, "joint_b": args.joint_b, "conicity": args.conicity, "friction": args.friction,
                  "contact_angle_term": contact.contact_angle_term,
-                 "nonlinear_critical_speed_kmh": v_nl, "linear_critical_speed_kmh": lin.critical_speed_kmh,
+                 "nonlinear_critical_speed_kmh": v_nl, "linear_critical_speed_kmh": v_lin,
                  "bifurcation": r.bifurcation,
                  "floor_speed_kmh": None if r.floor_speed is None else r.floor_speed / KMH,
                  "stages": len(r.stages), "nonlinear_s": t_nl, "linear_s": t_lin, "target_s": 60.0,
@@ -102,7 +101,7 @@ def main(argv=None):
         floor = ("" if r.floor_speed is None
                  else f", {r.bifurcation}; amplitude floor reached at {r.floor_speed / KMH:.1f} km/h")
         print(f"{preset:15s} joint B {args.joint_b}: nonlinear critical speed {vtxt} "
-              f"(linear {lin.critical_speed_kmh} km/h{floor}), {len(r.stages)} stages, {t_nl:.1f} s "
+              f"(linear {v_lin} km/h{floor}), {len(r.stages)} stages, {t_nl:.1f} s "
               f"(linear {t_lin * 1e3:.0f} ms); target < 60 s: {'met' if t_nl < 60 else 'NOT met'}")
         for s in r.stages:
             print(f"    {s.speed / KMH:6.1f} km/h  amplitude {s.amplitude * 1e3:6.3f} mm "

@@ -7,18 +7,19 @@ import math
 
 import numpy as np
 import pytest
+from bogie.analysis.plots import plot_bifurcation  # noqa: E402
 
 from bogie.analysis.nonlinear import (
     converged_amplitude,
     hunting_amplitude,
-    oscillation_frequency,
     initial_disturbance,
     nonlinear_critical_speed,
     nonlinear_steady_curving,
-    plot_bifurcation,
     nonlinear_transition,
+    oscillation_frequency,
 )
 from bogie.analysis.transition import kinematic_transition, thesis_transition_route
+from bogie.units import KMH  # noqa: E402  (m/s per km/h)
 from bogie_core.errors import ParameterError
 from vehicle_fmu.assembly import LinearRailSystem, build_vehicle
 from vehicle_fmu.contact import (
@@ -38,13 +39,16 @@ from vehicle_fmu.contact import (
     shen_hedrick_elkins_factor,
     static_wheel_load,
 )
-from vehicle_fmu.forcing import cant_deficiency_force, curvature_creep_force, uniform_curve_frames
+from vehicle_fmu.forcing import (
+    cant_deficiency_force,
+    curvature_creep_force,
+    uniform_curve_frames,
+)
 from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator, NonlinearVehicleSimulator
 from vehicle_fmu.parameters import vehicle_parameters
 from vehicle_fmu.state_space import state_matrix
 from vehicle_fmu.time_domain import FREE, TrackInputs, VehicleSimulator
 
-KMH = 1 / 3.6
 CONV = vehicle_parameters("conventional")
 LAM = 0.1
 

@@ -49,7 +49,12 @@ import scipy.linalg
 
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 
-from .contact import ContactParameters, WheelsetContact, linear_contact, nonlinear_contact
+from .contact import (
+    ContactParameters,
+    WheelsetContact,
+    linear_contact,
+    nonlinear_contact,
+)
 from .state_space import discretise_foh, force_input_matrix, state_matrix
 from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
 from .topology import N_DOF

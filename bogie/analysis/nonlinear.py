@@ -29,14 +29,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bogie.units import KMH
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
-from vehicle_fmu.contact import ContactParameters, nadal_limit, nonlinear_contact, pure_rolling_radius
-from vehicle_fmu.forcing import cant_deficiency_force, curvature_creep_force, uniform_curve_frames
+from vehicle_fmu.contact import (
+    ContactParameters,
+    nadal_limit,
+    nonlinear_contact,
+    pure_rolling_radius,
+)
+from vehicle_fmu.forcing import (
+    cant_deficiency_force,
+    curvature_creep_force,
+    uniform_curve_frames,
+)
 from vehicle_fmu.nonlinear import ContactCorrection, NonlinearVehicleIntegrator
 from vehicle_fmu.topology import N_DOF
 
 from .stability import critical_speed
-
 
 # ------------------------------------------------------------------------------------------ curving
 
@@ -501,7 +510,7 @@ class BifurcationResult:
 
 def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters | None = None,
                              start_speed: float | None = None, stop_speed: float = 10.0,
-                             speed_step: float = 10.0 / 3.6, speed_tolerance: float = 0.5 / 3.6,
+                             speed_step: float = 10.0 * KMH, speed_tolerance: float = 0.5 * KMH,
                              disturbance: float = 6e-3, stage_duration: float = 3.0, window: float = 0.75,
                              first_stage_duration: float = 6.0, h: float = 2e-3, wheelset: int | None = None,
                              amplitude_floor: float = 1e-4) -> BifurcationResult:
@@ -545,7 +554,7 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
         raise ParameterError(problems)
     contact = contact or ContactParameters()
     lin = critical_speed(model, conicity, classify=False)
-    v_lin = None if lin.critical_speed_kmh is None else lin.critical_speed_kmh / 3.6
+    v_lin = lin.critical_speed  # [m/s] or None
     if start_speed is None:
         start_speed = 1.25 * v_lin if v_lin else 150.0
     wc = nonlinear_contact(model.params, conicity, contact)
@@ -617,63 +626,6 @@ def conicity_report(params, conicity: float, contact: ContactParameters | None =
             "pure_rolling_radius_m": pure_rolling_radius(tread, params)}
 
 
-def plot_equivalent_conicity(reports, path, labels=None, title=""):
-    """Equivalent conicity against amplitude [mm], one curve per :func:`conicity_report`."""
-    from .plots import _plt, _save
-
-    if isinstance(reports, dict):
-        reports = [reports]
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for k, r in enumerate(reports):
-        label = labels[k] if labels else None
-        ax.plot(np.array(r["amplitude_m"]) * 1e3, r["equivalent_conicity"], "o-", label=label)
-    ax.set_xlabel("amplitude [mm]")
-    ax.set_ylabel("equivalent conicity [-]")
-    ax.grid(True)
-    if labels:
-        ax.legend(fontsize=8)
-    ax.set_title(title)
-    _save(fig, path)
-    return path
-
-
-def plot_bifurcation(results, path, title=""):
-    """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
-
-    The stages on which the cycle persisted form the branch; the nonlinear (solid) and linear (dashed)
-    critical speeds are marked, and the amplitude floor's speed (dotted) where it differs. ``results`` is a
-    BifurcationResult or a list of them.
-    """
-    from .plots import _plt, _save
-
-    if isinstance(results, BifurcationResult):
-        results = [results]
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for k, r in enumerate(results):
-        color = f"C{k}"
-        v, a = r.branch()
-        label = f"{r.vehicle}, lambda = {r.conicity:g}, mu = {r.friction:g}"
-        ax.plot(v * 3.6, a * 1e3, "o-", color=color, label=label)
-        if r.nonlinear_critical_speed is not None:
-            ax.axvline(r.nonlinear_critical_speed * 3.6, color=color, lw=1)
-        if r.linear_critical_speed is not None:
-            ax.axvline(r.linear_critical_speed * 3.6, color=color, lw=1, ls="--")
-        if r.floor_speed is not None and r.floor_speed != r.nonlinear_critical_speed:
-            ax.axvline(r.floor_speed * 3.6, color=color, lw=1, ls=":")
-        ax.plot([], [], color="k", lw=1, label="nonlinear critical speed" if k == 0 else None)
-        ax.plot([], [], color="k", lw=1, ls="--", label="linear critical speed" if k == 0 else None)
-    ax.set_xlabel("speed [km/h]")
-    ax.set_ylabel("limit-cycle amplitude (largest wheelset) [mm]")
-    ax.grid(True)
-    ax.legend(fontsize=8)
-    ax.set_title(title)
-    _save(fig, path)
-    return path
-
-
 __all__ = ["BifurcationResult", "HuntingStage", "NonlinearTransitionResult", "conicity_report", "converged_amplitude",
-           "plot_equivalent_conicity",
            "nonlinear_transition", "oscillation_frequency", "NonlinearCurvingResult", "hunting_amplitude",
-           "initial_disturbance", "nonlinear_critical_speed", "nonlinear_steady_curving", "plot_bifurcation"]
+           "initial_disturbance", "nonlinear_critical_speed", "nonlinear_steady_curving"]

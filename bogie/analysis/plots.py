@@ -98,3 +98,54 @@ def plot_ride(results, path, title=""):
     ax1.legend(fontsize=7), ax2.legend(fontsize=7), ax1.grid(True, which="both"), ax2.grid(True, which="both")
     fig.suptitle(title)
     _save(fig, path)
+
+
+def plot_equivalent_conicity(reports, path, labels=None, title=""):
+    """Equivalent conicity against amplitude [mm], one curve per :func:`conicity_report`."""
+    if isinstance(reports, dict):
+        reports = [reports]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, r in enumerate(reports):
+        label = labels[k] if labels else None
+        ax.plot(np.array(r["amplitude_m"]) * 1e3, r["equivalent_conicity"], "o-", label=label)
+    ax.set_xlabel("amplitude [mm]")
+    ax.set_ylabel("equivalent conicity [-]")
+    ax.grid(True)
+    if labels:
+        ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)
+    return path
+
+
+def plot_bifurcation(results, path, title=""):
+    """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
+
+    The stages on which the cycle persisted form the branch; the nonlinear (solid) and linear (dashed)
+    critical speeds are marked, and the amplitude floor's speed (dotted) where it differs. ``results`` is a
+    BifurcationResult or a list of them.
+    """
+    if not isinstance(results, (list, tuple)):
+        results = [results]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, r in enumerate(results):
+        color = f"C{k}"
+        v, a = r.branch()
+        label = f"{r.vehicle}, lambda = {r.conicity:g}, mu = {r.friction:g}"
+        ax.plot(v / KMH, a / MM, "o-", color=color, label=label)
+        if r.nonlinear_critical_speed is not None:
+            ax.axvline(r.nonlinear_critical_speed / KMH, color=color, lw=1)
+        if r.linear_critical_speed is not None:
+            ax.axvline(r.linear_critical_speed / KMH, color=color, lw=1, ls="--")
+        if r.floor_speed is not None and r.floor_speed != r.nonlinear_critical_speed:
+            ax.axvline(r.floor_speed / KMH, color=color, lw=1, ls=":")
+        ax.plot([], [], color="k", lw=1, label="nonlinear critical speed" if k == 0 else None)
+        ax.plot([], [], color="k", lw=1, ls="--", label="linear critical speed" if k == 0 else None)
+    ax.set_xlabel("speed [km/h]")
+    ax.set_ylabel("limit-cycle amplitude (largest wheelset) [mm]")
+    ax.grid(True)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)
+    return path
+
