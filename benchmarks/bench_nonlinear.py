@@ -26,7 +26,7 @@ from bogie.analysis.nonlinear import (  # noqa: E402
     initial_disturbance,
     nonlinear_critical_speed,
 )
-from bogie.analysis.plots import plot_bifurcation
+from bogie.analysis.plots import plot_bifurcation  # noqa: E402
 from bogie.analysis.stability import critical_speed  # noqa: E402
 from bogie.units import KMH  # noqa: E402
 from vehicle_fmu.assembly import build_vehicle  # noqa: E402
