@@ -1,4 +1,4 @@
-"""Report units: the one place where SI values become km/h, mm, mrad and mg (and back).
+"""Report units: the one place where SI values become km/h, mm, mrad, mg and kN (and back).
 
 Every library function of :mod:`bogie.analysis` takes and returns SI (m/s, m, rad, m/s^2). These factors
 are used only at the report edge: the command line's tables and JSON, the results' ``to_dict`` report
@@ -14,6 +14,8 @@ MM = 1e-3
 MRAD = 1e-3
 #: One milli-g in m/s^2 (standard gravity 9.80665 m/s^2 / 1000).
 MG = 9.80665e-3
+#: One kilonewton in N.
+KN = 1e3
 
 
 def to_kmh(speed):

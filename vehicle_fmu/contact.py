@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from bogie_core.errors import ParameterError
+from vehicle_fmu.parameters import ParameterSpec
 
 # ----------------------------------------------------------------------------------------- parameters
 
@@ -104,6 +105,72 @@ class ContactParameters:
             raise ParameterError([f"unknown contact parameter {n!r} (known: {', '.join(sorted(names))})"
                                   for n in unknown])
         return dataclasses.replace(self, **changes)
+
+
+#: The one specification of the contact parameters (name -> unit, description, constraint, default, source),
+#: in the form of the vehicle parameters' :data:`vehicle_fmu.parameters.PARAMETER_SPECS`. The flange
+#: clearance is a vehicle parameter (``flange_clearance``), not repeated here. ``--set NAME=VALUE`` on the
+#: analyses' command line addresses these names as it addresses the vehicle parameters (SI units; the
+#: boolean ``contact_angle_term`` as 1 or 0).
+CONTACT_PARAMETER_SPECS: dict = {
+    s.name: s for s in (
+        ParameterSpec("friction", "1", "wheel-rail friction coefficient mu (creep saturation, Nadal limit)",
+                      "positive", ContactParameters.friction, CONTACT_PARAMETER_SOURCES["friction"]),
+        ParameterSpec("flange_stiffness", "N/m", "lateral stiffness of the flange contact beyond the clearance",
+                      "positive", ContactParameters.flange_stiffness, CONTACT_PARAMETER_SOURCES["flange_stiffness"]),
+        ParameterSpec("flange_angle", "rad", "flange contact angle gamma, in (0, pi/2)", "angle",
+                      ContactParameters.flange_angle, CONTACT_PARAMETER_SOURCES["flange_angle"]),
+        ParameterSpec("conicity_rise", "1", "tread: equivalent conicity at the flange clearance over the "
+                      "small-amplitude conicity, >= 1", "at-least-1", ContactParameters.conicity_rise,
+                      CONTACT_PARAMETER_SOURCES["conicity_rise"]),
+        ParameterSpec("tread_exponent", "1", "tread: exponent n of the rolling radius's rise towards the flange "
+                      "root, >= 2", "at-least-2", ContactParameters.tread_exponent,
+                      CONTACT_PARAMETER_SOURCES["tread_exponent"]),
+        ParameterSpec("contact_angle_term", "1", "1 = include the lateral force of the wheel loads on the "
+                      "contact-angle difference, 0 = leave it out", "bool", 1.0,
+                      CONTACT_PARAMETER_SOURCES["contact_angle_term"]),
+    )
+}
+
+
+def contact_parameters(overrides=None) -> ContactParameters:
+    """Contact parameters from the defaults of :data:`CONTACT_PARAMETER_SPECS` and ``overrides``.
+
+    Parameters
+    ----------
+    overrides : mapping, optional
+        name -> value [SI unit of :data:`CONTACT_PARAMETER_SPECS`]; ``contact_angle_term`` 1 or 0.
+
+    Raises
+    ------
+    ParameterError
+        With every problem at once: unknown names (with a hint) and invalid values, each naming the parameter.
+    """
+    from vehicle_fmu.parameters import did_you_mean
+
+    problems, values = [], {}
+    for name, value in (overrides or {}).items():
+        if name not in CONTACT_PARAMETER_SPECS:
+            problems.append(f"unknown contact parameter {name!r}{did_you_mean(name, CONTACT_PARAMETER_SPECS)}; "
+                            f"known: {', '.join(CONTACT_PARAMETER_SPECS)}")
+            continue
+        if name == "contact_angle_term":
+            if isinstance(value, bool) or value in (0, 1):
+                values[name] = bool(value)
+            else:
+                problems.append(f"contact parameter contact_angle_term must be 1 or 0, got {value!r}")
+            continue
+        values[name] = value
+    if problems:
+        candidate = ContactParameters()
+        good = {k: v for k, v in values.items() if k != "contact_angle_term"}
+        problems += dataclasses.replace(candidate, **good).problems() if good else []
+        raise ParameterError(problems)
+    contact = dataclasses.replace(ContactParameters(), **values)
+    invalid = contact.problems()
+    if invalid:
+        raise ParameterError(invalid)
+    return contact
 
 
 def static_wheel_load(params) -> float:
@@ -659,7 +726,7 @@ def linear_contact(params, conicity: float) -> WheelsetContact:
 
 
 __all__ = [
-    "CONTACT_PARAMETER_SOURCES", "ContactParameters", "ContactGeometry", "ParametricTread", "LinearGeometry",
+    "CONTACT_PARAMETER_SOURCES", "CONTACT_PARAMETER_SPECS", "contact_parameters", "ContactParameters", "ContactGeometry", "ParametricTread", "LinearGeometry",
     "TabulatedGeometry", "WheelsetContact", "WheelsetContactForces", "equivalent_conicity", "linear_contact",
     "linear_wheelset_forces", "nadal_limit", "nonlinear_contact", "pure_rolling_radius",
     "safety_summary", "saturated_creep_forces", "shen_hedrick_elkins_factor", "static_wheel_load",

@@ -7,6 +7,7 @@ line naming the culprit and exit status 2.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -20,8 +21,9 @@ from bogie.analysis.transition import kinematic_transition, thesis_transition_ro
 from bogie.cli import cosim, sweep
 from bogie.studies.axes import parse_axis
 from bogie.studies.executors import process_pool
-from bogie.units import KMH, MM, MRAD, to_kmh_rounded
+from bogie.units import KMH, KN, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import BogieError, ParameterError
+from vehicle_fmu.contact import CONTACT_PARAMETER_SPECS, contact_parameters
 from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses
 from vehicle_fmu.parameters import (
     DERIVED_PARAMETERS,
@@ -72,8 +74,55 @@ def _output_options(p):
     g.add_argument("--plot", metavar="FILE.png", help="also write a PNG figure")
 
 
+def _contact_options(p, what):
+    g = p.add_argument_group("contact model (issue 12)")
+    g.add_argument("--contact", choices=("linear", "nonlinear"), default="linear",
+                   help="wheel-rail contact: linear = the thesis's model (conical wheels, linear Kalker creep, no "
+                        "flange; default, unchanged); nonlinear = rising conicity, flange contact, saturating "
+                        f"creep (docs/nonlinear-contact.md): {what}")
+    g.add_argument("--friction", type=_positive("--friction"), metavar="MU",
+                   help="wheel-rail friction coefficient [-] of the nonlinear contact (default "
+                        f"{CONTACT_PARAMETER_SPECS['friction'].default:g}; same as --set friction=MU). --set also "
+                        "takes the other contact parameters: " + ", ".join(CONTACT_PARAMETER_SPECS)
+                        + " (SI; `bogie presets --contact` lists them)")
+
+
+def _split_contact_set(args):
+    """(vehicle --set items, contact overrides {name: value}) of the command line."""
+    vehicle, contact = [], {}
+    for text in args.set:
+        name, _, value = text.partition("=")
+        if "=" in text and name.strip() in CONTACT_PARAMETER_SPECS:
+            try:
+                contact[name.strip()] = float(value)
+            except ValueError:
+                raise ParameterError(f"malformed --set {text!r}: value {value.strip()!r} is not a number") from None
+        else:
+            vehicle.append(text)
+    return vehicle, contact
+
+
+def _contact(args):
+    """The command's ContactParameters (None with --contact linear); every bad value named at once."""
+    _, overrides = _split_contact_set(args)
+    if getattr(args, "friction", None) is not None:
+        if "friction" in overrides:
+            raise ParameterError("--friction and --set friction=... both given; keep one")
+        overrides["friction"] = args.friction
+    if getattr(args, "contact", "linear") == "linear":
+        if overrides:
+            raise ParameterError(f"{', '.join(sorted(overrides))}: contact parameter(s) of the nonlinear contact; "
+                                 "add --contact nonlinear")
+        return None
+    return contact_parameters(overrides)
+
+
 def _build(args):
-    overrides = dict(parse_override(s) for s in args.set)
+    vehicle_set, contact_set = _split_contact_set(args)
+    if contact_set and not hasattr(args, "contact"):
+        raise ParameterError(f"{', '.join(sorted(contact_set))}: contact parameter(s); bogie {args.command} has no "
+                             "--contact (curving, transition and stability have)")
+    overrides = dict(parse_override(s) for s in vehicle_set)
     params = vehicle_parameters(args.vehicle, overrides, alpha=args.alpha)
     if args.locked and not params.vehicle_type.startswith("model"):
         raise ParameterError(f"--locked applies to Model I/II presets (they have levers); {args.vehicle!r} has none")
@@ -154,6 +203,17 @@ def _locked_forms(params) -> dict:
 
 
 def cmd_presets(args):
+    if args.contact:
+        specs = CONTACT_PARAMETER_SPECS
+        if args.json:
+            _emit_json({"contact_parameters": {n: {"value": s.default, "unit": s.unit, "description": s.description,
+                                                   "source": s.source} for n, s in specs.items()}})
+            return
+        print("contact parameters of --contact nonlinear (set with --set NAME=VALUE, SI; the flange clearance is "
+              "the vehicle parameter flange_clearance)")
+        for n, s in specs.items():
+            print(f"  {n:19s} {s.default:14.6g} {s.unit:5s} {s.description}  [{s.source}]")
+        return
     if args.show:
         preset = get_preset(args.show)
         params = vehicle_parameters(args.show)
@@ -188,9 +248,33 @@ def cmd_presets(args):
 
 # ------------------------------------------------------------------ curving
 
+def _nonlinear_curving_report(r) -> dict:
+    """A NonlinearCurvingResult at the report edge (mm, mrad, kN)."""
+    return {"radius_m": r.radius, "conicity": r.conicity, "cant_deficiency_rad": r.cant_deficiency,
+            "lateral_displacement_mm": (r.lateral_displacement / MM).tolist(),
+            "attack_angle_mrad": (r.attack_angle / MRAD).tolist(),
+            "linear_lateral_displacement_mm": (r.linear_lateral_displacement / MM).tolist(),
+            "flange_contact": [bool(v) for v in r.flange_contact], "flange_force_kN": (r.flange_force / KN).tolist(),
+            "derailment_quotient": r.derailment_quotient.tolist(),
+            "max_derailment_quotient": float(r.derailment_quotient.max()), "nadal_limit": r.nadal_limit,
+            "wheel_load_kN": r.Q / KN, "pure_rolling_radius_m": r.pure_rolling_radius}
+
+
 def cmd_curving(args):
     model = _build(args)
+    contact = _contact(args)
+    if contact is not None:
+        bad = [R for R in args.radius if R <= 0]
+        if bad:
+            raise ParameterError(f"--radius {bad[0]:g}: the nonlinear steady curving takes left-hand curves "
+                                 "(R > 0); the vehicle is symmetric, give |R|")
     results = [steady_curving(model, R, lam, args.cant_deficiency) for R in args.radius for lam in args.conicity]
+    nonlinear = None
+    if contact is not None:
+        from bogie.analysis.nonlinear import nonlinear_steady_curving
+
+        nonlinear = [nonlinear_steady_curving(model, R, lam, args.cant_deficiency, contact)
+                     for R in args.radius for lam in args.conicity]
     clearance = args.flange_clearance_mm * 1e-3
     lam_n = {R: necessary_conicity(model, R, args.cant_deficiency, clearance) for R in args.radius}
     ps = perfect_steering_report(model)
@@ -206,6 +290,11 @@ def cmd_curving(args):
             out.update(results[0].to_dict())
         else:
             out["results"] = [r.to_dict() for r in results]
+        if nonlinear is not None:
+            out["contact"] = "nonlinear"
+            out["contact_parameters"] = dataclasses.asdict(contact)
+            out["nonlinear"] = ([_nonlinear_curving_report(r) for r in nonlinear] if len(nonlinear) > 1
+                                else _nonlinear_curving_report(nonlinear[0]))
         _emit_json(out)
         return
     print(f"steady curving: {args.vehicle} ({_describe(model)}), cant deficiency {args.cant_deficiency:g} rad")
@@ -223,15 +312,42 @@ def cmd_curving(args):
     for R, v in lam_n.items():
         txt = "none up to 2.0 (flange contact)" if v is None else f"{v:.4f}"
         print(f"\nnecessary conicity for {args.flange_clearance_mm:g} mm flange clearance on R = {R:g} m: {txt}")
+    for r in nonlinear or ():
+        print(f"\nnonlinear contact (mu = {contact.friction:g}): R = {r.radius:g} m, conicity {r.conicity:g}, "
+              f"pure-rolling radius of the tread {r.pure_rolling_radius:.0f} m"
+              f"{', FLANGE CONTACT' if r.flange_contact.any() else ', no flange contact'}")
+        print("  wheelset   lateral [mm]   linear [mm]   attack [mrad]   flange force [kN]   Y/Q")
+        for i in range(4):
+            print(f"  {i + 1:8d}   {r.lateral_displacement[i] / MM:12.4f}   {r.linear_lateral_displacement[i] / MM:11.4f}"
+                  f"   {r.attack_angle[i] / MRAD:13.5f}   {r.flange_force[i] / KN:17.3f}   {r.derailment_quotient[i]:.3f}")
+        print(f"  max Y/Q {r.derailment_quotient.max():.3f} against the Nadal limit {r.nadal_limit:.3f} "
+              f"(flange angle {math.degrees(contact.flange_angle):g} deg)")
 
 
 # ------------------------------------------------------------------ transition
 
+def _nonlinear_transition_report(r) -> dict:
+    """A NonlinearTransitionResult at the report edge (km/h, mm, kN)."""
+    d = r.to_dict()
+    return {"speed_kmh": r.speed / KMH, "conicity": r.conicity,
+            "max_abs_lateral_displacement_mm": [v / MM for v in d["max_abs_lateral_displacement_m"]],
+            "linear_max_abs_lateral_displacement_mm": [v / MM for v in d["linear_max_abs_lateral_displacement_m"]],
+            "flange_contact_distance_m": d["flange_contact_distance_m"],
+            "max_flange_force_kN": d["max_flange_force_N"] / KN, "max_derailment_quotient": d["max_derailment_quotient"]}
+
+
 def cmd_transition(args):
     model = _build(args)
+    contact = _contact(args)
     route = thesis_transition_route(args.length, args.y_l, lead_in=args.lead_in, curve_length=args.curve_length)
     results = [kinematic_transition(model, lam, route, step=args.step, cant_deficiency=args.cant_deficiency)
                for lam in args.conicity]
+    nonlinear = None
+    if contact is not None:
+        from bogie.analysis.nonlinear import nonlinear_transition
+
+        nonlinear = [nonlinear_transition(model, lam, route, speed=args.speed_kmh * KMH, contact=contact,
+                                          cant_deficiency=args.cant_deficiency) for lam in args.conicity]
     if args.plot:
         from bogie.analysis.plots import plot_transition  # matplotlib: loaded only for --plot
 
@@ -239,8 +355,13 @@ def cmd_transition(args):
                                             f"(L = {args.length:g} m, y_L = {args.y_l:g} m)")
     every = max(1, int(round(args.print_every / args.step)))
     if args.json:
-        _emit_json({"vehicle": args.vehicle, "form": _describe(model), "length_m": args.length, "y_L_m": args.y_l,
-                    "transition_start_m": args.lead_in, "results": [r.to_dict() for r in results]})
+        out = {"vehicle": args.vehicle, "form": _describe(model), "length_m": args.length, "y_L_m": args.y_l,
+               "transition_start_m": args.lead_in, "results": [r.to_dict() for r in results]}
+        if nonlinear is not None:
+            out["contact"] = "nonlinear"
+            out["contact_parameters"] = dataclasses.asdict(contact)
+            out["nonlinear"] = [_nonlinear_transition_report(r) for r in nonlinear]
+        _emit_json(out)
         return
     print(f"kinematic state along the cubic parabola: {args.vehicle} ({_describe(model)}), L = {args.length:g} m, "
           f"y_L = {args.y_l:g} m, transition starts at {args.lead_in:g} m")
@@ -254,6 +375,16 @@ def cmd_transition(args):
             print(f"  {r.distance[j]:8.1f}   {ys}  {ps}")
         print(f"  max |y| = {np.abs(r.lateral_displacement).max() / MM:.3f} mm, "
               f"max |attack| = {np.abs(r.attack_angle).max() / MRAD:.4f} mrad")
+    for r in nonlinear or ():
+        d = _nonlinear_transition_report(r)
+        print(f"\nnonlinear contact (mu = {contact.friction:g}), dynamic run at {d['speed_kmh']:g} km/h, "
+              f"conicity {r.conicity:g}; beside it the same run with the linear contact")
+        print("  wheelset   max |y| nonlinear [mm]   max |y| linear [mm]")
+        for i in range(4):
+            print(f"  {i + 1:8d}   {d['max_abs_lateral_displacement_mm'][i]:22.3f}   "
+                  f"{d['linear_max_abs_lateral_displacement_mm'][i]:19.3f}")
+        print(f"  flange contact over {d['flange_contact_distance_m']:.1f} m, max flange force "
+              f"{d['max_flange_force_kN']:.2f} kN, max Y/Q {d['max_derailment_quotient']:.3f}")
 
 
 # ------------------------------------------------------------------ stability
@@ -283,9 +414,57 @@ def _map_axis(spec, what, spacing):
     return name, np.array(values)
 
 
+def _bifurcation_report(r) -> dict:
+    """A BifurcationResult at the report edge (km/h, mm, kN)."""
+    speeds, amplitudes = r.branch()
+    return {"conicity": r.conicity, "friction": r.friction,
+            "nonlinear_critical_speed_kmh": to_kmh_rounded(r.nonlinear_critical_speed),
+            "bifurcation": r.bifurcation, "linear_critical_speed_kmh": to_kmh_rounded(r.linear_critical_speed),
+            "floor_speed_kmh": to_kmh_rounded(r.floor_speed), "speed_tolerance_kmh": r.speed_tolerance / KMH,
+            "branch": {"speed_kmh": (speeds / KMH).tolist(), "amplitude_mm": (amplitudes / MM).tolist()},
+            "max_flange_force_kN": max((s.max_flange_force for s in r.stages), default=0.0) / KN}
+
+
+def _cmd_stability_nonlinear(args, model, contact, kw):
+    from bogie.analysis.nonlinear import nonlinear_critical_speed
+
+    results = [critical_speed(model, lam, **kw) for lam in args.conicity]
+    bif = [nonlinear_critical_speed(model, lam, contact, speed_step=args.speed_step_kmh * KMH,
+                                    speed_tolerance=args.nonlinear_tolerance_kmh * KMH) for lam in args.conicity]
+    if args.plot:
+        from bogie.analysis.plots import plot_bifurcation  # matplotlib: loaded only for --plot
+
+        plot_bifurcation(bif, args.plot, f"{args.vehicle} ({_describe(model)}): hunting limit cycles, "
+                                         f"mu = {contact.friction:g}")
+    if args.json:
+        _emit_json({"vehicle": args.vehicle, "form": _describe(model), "vmax_kmh": args.vmax_kmh,
+                    "results": [r.to_dict() for r in results], "contact": "nonlinear",
+                    "contact_parameters": dataclasses.asdict(contact),
+                    "nonlinear": [_bifurcation_report(b) for b in bif]})
+        return
+    print(f"critical speed of {args.vehicle} ({_describe(model)}): linear (eigenvalues, scan to {args.vmax_kmh:g} "
+          f"km/h) and nonlinear (decelerating run, mu = {contact.friction:g})")
+    print("  conicity   linear [km/h]   nonlinear [km/h]   bifurcation     max flange force [kN]")
+    for r, b in zip(results, bif):
+        d = _bifurcation_report(b)
+        lin = "stable" if r.critical_speed is None else f"{to_kmh_rounded(r.critical_speed):.1f}"
+        nl = "none" if b.nonlinear_critical_speed is None else f"{d['nonlinear_critical_speed_kmh']:.1f}"
+        print(f"  {r.conicity:8.4f}   {lin:>13s}   {nl:>16s}   {str(b.bifurcation or '-'):14s}  "
+              f"{d['max_flange_force_kN']:10.2f}")
+    print("  (supercritical: the limit cycle shrinks to nothing at the linear critical speed; subcritical: it "
+          "persists below it)")
+
+
 def cmd_stability(args):
     model = _build(args)
+    contact = _contact(args)
     kw = dict(vmax=args.vmax_kmh * KMH, scan_step=args.scan_step_kmh * KMH, tolerance=args.tolerance_kmh * KMH)
+    if contact is not None:
+        if args.map or args.root_locus:
+            raise ParameterError(f"{'--map' if args.map else '--root-locus'} is a linear analysis: drop it or "
+                                 "use --contact linear")
+        _cmd_stability_nonlinear(args, model, contact, kw)
+        return
     if args.map:
         xname, xs = _map_axis(args.map[:4], "first", args.map_spacing)
         yname, ys = _map_axis(args.map[4:], "second", args.map_spacing)
@@ -385,6 +564,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("presets", help="list the parameter presets, or --show one with units and sources")
     p.add_argument("--show", metavar="PRESET", help="print every parameter of PRESET with unit and source")
+    p.add_argument("--contact", action="store_true",
+                   help="print the nonlinear contact's parameters with unit, default and source")
     p.add_argument("--json", action="store_true", help="JSON output")
     p.set_defaults(func=cmd_presets)
 
@@ -402,6 +583,8 @@ def build_parser() -> argparse.ArgumentParser:
     _conicity_option(p, [0.3])
     p.add_argument("--flange-clearance-mm", type=_positive("--flange-clearance-mm"), default=5.0,
                    help="flange clearance for the necessary conicity [mm] (default 5)")
+    _contact_options(p, "the nonlinear steady state (flange contact, flange force, Y/Q against Nadal) beside "
+                        "the linear one; left-hand curves (R > 0)")
     _output_options(p)
     p.set_defaults(func=cmd_curving)
 
@@ -420,6 +603,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_positive("--step"), default=0.5, help="output spacing [m] (default 0.5)")
     p.add_argument("--print-every", type=_positive("--print-every"), default=10.0,
                    help="table row spacing [m] (default 10)")
+    _contact_options(p, "also a dynamic run along the route with the rising conicity beside the same run with the "
+                        "linear contact (Sec. 3.5's conjecture), at --speed-kmh")
+    p.add_argument("--speed-kmh", type=_positive("--speed-kmh"), default=72.0,
+                   help="speed of the nonlinear dynamic run [km/h] (default 72 = 20 m/s; --contact nonlinear only)")
     _output_options(p)
     p.set_defaults(func=cmd_transition)
 
@@ -446,6 +633,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="spacing of the --map axes: linear, log, or auto (default: log for an axis whose ends "
                         "are > 0 and more than 50x apart, else linear)")
     p.add_argument("--workers", type=int, default=2, help="processes for --map (default 2)")
+    _contact_options(p, "also the nonlinear critical speed (lowest speed of a persisting hunting limit cycle, "
+                        "from a stepped decelerating run) and its bifurcation class; --plot draws the bifurcation "
+                        "diagram. Some 10-30 s per conicity")
+    p.add_argument("--speed-step-kmh", type=_positive("--speed-step-kmh"), default=10.0,
+                   help="deceleration step of the nonlinear run [km/h] (default 10)")
+    p.add_argument("--nonlinear-tolerance-kmh", type=_positive("--nonlinear-tolerance-kmh"), default=0.5,
+                   help="final bracket of the nonlinear critical speed [km/h] (default 0.5)")
     _output_options(p)
     p.set_defaults(func=cmd_stability)
 
