@@ -27,7 +27,7 @@ def table_columns(study: Study) -> list:
     for ax in study.axes:
         t = "str" if not ax.numeric else ("int" if ax.name == "seed" else "float")
         cols.append((ax.name, t))
-    cols += [(f.name, f.type) for f in a.figures(dict(study.options))]
+    cols += [(f.name, f.type) for f in a.figures(dict(study.options), study.has_contact)]
     cols.append(("error", "str"))
     return cols
 

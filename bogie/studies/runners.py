@@ -19,7 +19,7 @@ from bogie.analysis.stability import critical_speed
 from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, run_system
 from bogie.studies.cases import resolved_inputs
 from bogie.studies.schema import CHOICES, vehicle_names
-from bogie.units import KMH, MG, MM, MRAD, to_kmh_rounded
+from bogie.units import KMH, KN, MG, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import CoSimulationError, StudyError
 from vehicle_fmu.assembly import build_vehicle
 from vehicle_fmu.parameters import PARAMETER_SPECS, vehicle_parameters
@@ -41,6 +41,8 @@ def _model(inputs):
 
 def _run_critical_speed(spec, inputs, opts, bundle):
     model, inp = _model(inputs)
+    if inputs.get("contact", "linear") == "nonlinear":
+        return _run_nonlinear_critical_speed(model, inp, opts)
     # the study's options and figures are in km/h (the report edge); the analysis is in m/s
     r = critical_speed(model, float(inp["conicity"]), vmax=opts["vmax_kmh"] * KMH,
                        scan_step=opts["scan_step_kmh"] * KMH, tolerance=opts["tolerance_kmh"] * KMH,
@@ -50,6 +52,18 @@ def _run_critical_speed(spec, inputs, opts, bundle):
         m = r.mode
         out.update(instability=r.instability, mode_nature=m.nature if m else None,
                    mode_bogie=m.bogie if m else None, mode_frequency_hz=m.frequency_hz if m else None)
+    return out
+
+
+def _run_nonlinear_critical_speed(model, inp, opts):
+    """The nonlinear critical speed (stepped decelerating run) of a case with contact = nonlinear."""
+    from bogie.analysis.nonlinear import nonlinear_critical_speed
+
+    b = nonlinear_critical_speed(model, float(inp["conicity"]))
+    out = {"critical_speed_kmh": to_kmh_rounded(b.nonlinear_critical_speed), "stable": b.nonlinear_critical_speed is None,
+           "bifurcation": b.bifurcation, "linear_critical_speed_kmh": to_kmh_rounded(b.linear_critical_speed)}
+    if opts["classify"]:
+        out.update(instability=None, mode_nature=None, mode_bogie=None, mode_frequency_hz=None)
     return out
 
 
@@ -65,6 +79,8 @@ def _run_ride(spec, inputs, opts, bundle):
 
 def _run_curving(spec, inputs, opts, bundle):
     model, inp = _model(inputs)
+    if inputs.get("contact", "linear") == "nonlinear":
+        return _run_nonlinear_curving(model, inp, opts)
     r = steady_curving(model, float(inp["radius"]), float(inp["conicity"]), float(inp["cant_deficiency"]))
     y, psi = r.lateral_displacement / MM, r.attack_angle / MRAD
     out = {f"lateral_displacement_w{i + 1}_mm": float(y[i]) for i in range(4)}
@@ -73,6 +89,24 @@ def _run_curving(spec, inputs, opts, bundle):
                flange_contact=bool(r.flange_contact))
     if opts["necessary_conicity"]:
         out["necessary_conicity"] = necessary_conicity(model, float(inp["radius"]), float(inp["cant_deficiency"]))
+    return out
+
+
+def _run_nonlinear_curving(model, inp, opts):
+    """The nonlinear steady curving of a case with contact = nonlinear (left-hand curves, R > 0: a right-hand
+    one fails the case with a ParameterError naming the radius)."""
+    from bogie.analysis.nonlinear import nonlinear_steady_curving
+
+    radius = float(inp["radius"])
+    r = nonlinear_steady_curving(model, radius, float(inp["conicity"]), float(inp["cant_deficiency"]))
+    y, psi = r.lateral_displacement / MM, r.attack_angle / MRAD
+    out = {f"lateral_displacement_w{i + 1}_mm": float(y[i]) for i in range(4)}
+    out.update({f"attack_angle_w{i + 1}_mrad": float(psi[i]) for i in range(4)})
+    out.update(max_abs_lateral_displacement_mm=float(max(abs(y))), max_abs_attack_angle_mrad=float(max(abs(psi))),
+               flange_contact=bool(r.flange_contact.any()), max_flange_force_kN=float(r.flange_force.max() / KN),
+               max_derailment_quotient=float(r.derailment_quotient.max()), nadal_limit=float(r.nadal_limit))
+    if opts["necessary_conicity"]:
+        out["necessary_conicity"] = necessary_conicity(model, radius, float(inp["cant_deficiency"]))
     return out
 
 

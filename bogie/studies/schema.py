@@ -63,7 +63,14 @@ CHOICES = {
     "joint_b": "joint B of every steering lever: free (perfect steering) or locked (conventional form)",
     "locked_form": "reading of the locked form (axis only, with joint_b = locked): levers (the explicit levers "
                    "held, as the FMU; default) or thesis (one k_spsi = k_ppsi/alpha a bogie, Sec. 7.2)",
+    "contact": "wheel-rail contact model (an axis or a [set] value; critical-speed and curving only): linear (the "
+               "thesis's, the default) or nonlinear (rising conicity, flange contact, saturating creep; "
+               "docs/nonlinear-contact.md)",
 }
+#: Values of the ``contact`` choice; a study without it runs the linear model and keeps its case ids.
+CONTACT_MODELS = ("linear", "nonlinear")
+#: Analyses that take the ``contact`` choice (the vehicle FMU has no contact choice yet: not cosim).
+CONTACT_ANALYSES = ("critical-speed", "curving")
 
 
 @dataclass(frozen=True)
@@ -106,9 +113,10 @@ class Analysis:
     joint_b: bool = True
     per_case_cost: str = "small"
 
-    def figures(self, options: dict) -> list:
-        """The figure columns for these (resolved) options."""
-        return _FIGURES[self.name](options)
+    def figures(self, options: dict, contact: bool = False) -> list:
+        """The figure columns for these (resolved) options; ``contact``: the study has the contact choice."""
+        figs = _FIGURES[self.name](options)
+        return figs + _CONTACT_FIGURES.get(self.name, []) if contact else figs
 
 
 def _cs_figures(opts):
@@ -152,6 +160,17 @@ def _cosim_figures(opts):
             Figure("joint_b_changes", "int", "", "number of joint-B state changes"),
             Figure("first_mode_change_s", "float", "s", "time of the first mode change (empty = none)")]
 
+
+# Extra columns of a study with the contact choice (empty for its linear cases)
+_CONTACT_FIGURES = {
+    "critical-speed": [Figure("bifurcation", "str", "", "nonlinear cases: supercritical or subcritical (the "
+                              "critical_speed_kmh column holds the nonlinear critical speed)"),
+                       Figure("linear_critical_speed_kmh", "float", "km/h",
+                              "nonlinear cases: the linear critical speed beside it")],
+    "curving": [Figure("max_flange_force_kN", "float", "kN", "nonlinear cases: largest flange force"),
+                Figure("max_derailment_quotient", "float", "-", "nonlinear cases: largest Y/Q of a wheelset"),
+                Figure("nadal_limit", "float", "-", "nonlinear cases: Nadal's limit of Y/Q")],
+}
 
 _FIGURES = {"critical-speed": _cs_figures, "ride": _ride_figures, "curving": _curving_figures,
             "cosim": _cosim_figures}
@@ -254,6 +273,11 @@ class Study:
     def axis_names(self) -> list:
         return [a.name for a in self.axes]
 
+    @property
+    def has_contact(self) -> bool:
+        """Whether the study chooses the contact model (a ``contact`` axis or [set] value)."""
+        return "contact" in self.axis_names or "contact" in dict(self.fixed)
+
     def spec(self) -> dict:
         """The plain, picklable dict that :func:`run_case` needs (no file paths of the client but FMU ones)."""
         return {"name": self.name, "analysis": self.analysis, "preset": self.preset, "joint_b": self.joint_b,
@@ -296,6 +320,10 @@ def _check_value(name, value, ctx, problems, where, base_dir):
     if name == "joint_b":
         if value not in ("free", "locked"):
             problems.append(f"{where}: joint_b must be 'free' or 'locked', got {value!r}")
+        return value
+    if name == "contact":
+        if value not in CONTACT_MODELS:
+            problems.append(f"{where}: contact must be one of {', '.join(CONTACT_MODELS)}, got {value!r}")
         return value
     if name == "locked_form":
         if value not in LOCKED_FORMS:
@@ -434,6 +462,12 @@ def _validate(data, base_dir=None):
             return False
         if nm in vehicle or nm in inputs:
             return True
+        if nm == "contact" and analysis is not None and aname not in CONTACT_ANALYSES:
+            why = (" (the vehicle FMU and the co-simulation have no contact-model choice yet)" if aname == "cosim"
+                   else " (a frequency-domain analysis of the linear model)")
+            problems.append(f"{where}: the contact model is a choice of the {' and '.join(CONTACT_ANALYSES)} "
+                            f"analyses, not of {aname}{why}")
+            return False
         if nm in CHOICES:
             if nm in ("joint_b", "locked_form") and analysis is not None and not analysis.joint_b:
                 problems.append(f"{where}: {nm} does not apply to analysis {aname}")
@@ -456,7 +490,7 @@ def _validate(data, base_dir=None):
         if nm == "locked_form":
             problems.append("set: locked_form is an axis only: give it in [axes], e.g. locked_form = [\"thesis\"]")
             continue
-        if nm in CHOICES:
+        if nm in CHOICES and nm != "contact":
             problems.append(f"set: give {nm} as the top-level key {nm} = ..., not in [set]")
             continue
         if check_name(nm, f"set {nm}"):
@@ -513,7 +547,7 @@ def _validate(data, base_dir=None):
     if not isinstance(data.get("options", {}), dict):
         problems.append(f"options must be a table, got {data.get('options')!r}")
     if analysis is not None:
-        figs = [f.name for f in analysis.figures(options)]
+        figs = [f.name for f in analysis.figures(options, "contact" in fixed or "contact" in axes_table)]
         plots = data.get("plots", list(analysis.plots))
         if not (isinstance(plots, list) and all(isinstance(p, str) for p in plots)):
             problems.append(f"plots must be a list of figure names, got {plots!r}")
