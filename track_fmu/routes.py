@@ -17,6 +17,7 @@ extent L of Li, thesis, Eq. (2-6), not the arc length.
 from __future__ import annotations
 
 import json
+import math
 from typing import Callable, Dict
 
 from .geometry import (
@@ -32,6 +33,7 @@ from .geometry import (
 
 __all__ = ["ROUTES", "get_route", "parse_route", "route_from_dict", "route_to_dict",
            "default_route", "thesis_transition_route", "reverse_curves_route",
+           "turnout_route", "TURNOUT_RADIUS", "TURNOUT_CROSSING_ANGLE", "TURNOUT_SPEED",
            "SECTION_SCHEMA"]
 
 #: Thesis transition (Li, thesis, §2.2): L = 100 m, y_L = 5.7 m.
@@ -82,11 +84,39 @@ def reverse_curves_route() -> Route:
     ])
 
 
+#: Diverging radius of the turnout route [m]: the standard turnout EW 60-190-1:9 (rail UIC 60, diverging radius
+#: 190 m, crossing 1:9) of Deutsche Bahn (DB Netz, Ril 800.0120; its permitted diverging speed is 40 km/h).
+TURNOUT_RADIUS = 190.0
+#: Crossing angle of a 1:9 crossing, atan(1/9) [rad]: the heading change of the diverging track.
+TURNOUT_CROSSING_ANGLE = math.atan(1.0 / 9.0)
+#: Permitted speed on the diverging track of EW 60-190-1:9 [m/s] (40 km/h).
+TURNOUT_SPEED = 40.0 / 3.6
+
+
+def turnout_route() -> Route:
+    """A run through the diverging track of a turnout (issue 12; Li, thesis, Sec. 8.3 "switches").
+
+    Straight 100 m, then the diverging curve of the standard turnout EW 60-190-1:9 (:data:`TURNOUT_RADIUS`
+    = 190 m, left-hand) entered **without a transition** -- the curvature steps from 0 to 1/190 1/m at the
+    switch's beginning, as in a turnout -- through the crossing angle atan(1/9) (arc 190 atan(1/9) = 21.0 m),
+    then straight 150 m on the diverging track. No cant (turnouts have none). Idealised: the diverging track
+    is one circular arc from the switch's beginning to the crossing (the EW 60-190-1:9 is a simple circular
+    turnout, its curve ending in the crossing's straight), and the switch blade's entry angle, the gauge and the
+    check rails are not modelled. Run at :data:`TURNOUT_SPEED` (40 km/h, the permitted diverging speed).
+    """
+    return Route([
+        Straight(100.0),
+        Curve(TURNOUT_RADIUS * TURNOUT_CROSSING_ANGLE, TURNOUT_RADIUS, direction=1, cant=0.0),
+        Straight(150.0),
+    ])
+
+
 #: name -> function returning a fresh Route.
 ROUTES: Dict[str, Callable[[], Route]] = {
     "default": default_route,
     "thesis-transition": thesis_transition_route,
     "reverse-curves": reverse_curves_route,
+    "turnout": turnout_route,
 }
 
 
