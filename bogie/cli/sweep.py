@@ -40,7 +40,8 @@ names for [set] and [axes]:
   alpha, plus ke (= ke1 = ke2) and k_ppsi_locked (b^2 k_w of the locked form [N*m/rad]; with alpha
   the secondary yaw stiffness is k_ppsi_locked/alpha, Eq. 7-2b/7-3b), preset and joint_b, the axis
   locked_form = ["levers", "thesis"] (with joint_b = locked: the explicit levers, or the thesis's
-  reading with one k_spsi a bogie, Sec. 7.2), and the analysis inputs:
+  reading with one k_spsi a bogie, Sec. 7.2), contact = ["linear", "nonlinear"] (critical-speed and
+  curving only: the nonlinear contact of issue 12, docs/nonlinear-contact.md), and the analysis inputs:
     critical-speed  conicity (default 0.2)
     ride            speed_kmh (200), conicity (0.1)      options: track, f_min, f_max, n_freq
     curving         radius [m] (200), conicity (0.3), cant_deficiency [rad] (0)
