@@ -86,7 +86,7 @@ def _p(name, type_, unit, description, start):
 # the interface: new names are appended, never inserted. (tests/test_exchange.py checks these lists against the
 # routes, irregularity sources and presets the FMUs know.)
 #: route_number 1, 2, ... (track_fmu.routes.ROUTES)
-ROUTE_CHOICES = ("default", "thesis-transition", "reverse-curves")
+ROUTE_CHOICES = ("default", "thesis-transition", "reverse-curves", "turnout")
 #: irregularities_number 1, 2, ... (track_fmu.irregularities.SOURCES after "none")
 IRREGULARITY_CHOICES = ("none", "thesis", "fra1", "fra2", "fra3", "fra4", "fra5", "fra6")
 #: preset_number 1, 2, ... (vehicle_fmu.parameters.PRESETS)

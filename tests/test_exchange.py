@@ -45,11 +45,7 @@ def test_choice_numbers_follow_the_registries_of_the_fmus():
     from track_fmu.routes import ROUTES
     from vehicle_fmu.parameters import PRESETS
 
-    # numbers are appended, never inserted: the numbered routes are the catalogue's first ones. The turnout
-    # route (issue 12) is in the catalogue (the track FMU's string parameter route takes it) but has no
-    # route_number until bogie_core/contracts.py's ROUTE_CHOICES appends it (outside the nl-surface branch).
-    assert ROUTE_CHOICES == tuple(ROUTES)[:len(ROUTE_CHOICES)]
-    assert set(ROUTES) - set(ROUTE_CHOICES) <= {"turnout"}
+    assert ROUTE_CHOICES == tuple(ROUTES)
     assert IRREGULARITY_CHOICES == ("none",) + tuple(SOURCES)
     assert PRESET_CHOICES == tuple(PRESETS)
 
