@@ -9,16 +9,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
+from bogie.analysis.limits import MAX_GRID_POINTS, grid_problems, limit_problems
 from bogie.analysis.curving import necessary_conicity, perfect_steering_report, steady_curving
 from bogie.analysis.ride import ride_response
 from bogie.analysis.stability import critical_speed, critical_speed_map, minimum_conicities, root_locus
 from bogie.analysis.transition import kinematic_transition, thesis_transition_route
 from bogie.cli import cosim, sweep
-from bogie.studies.axes import parse_axis
+from bogie.studies.axes import MAX_CASES, parse_axis
 from bogie.studies.executors import process_pool
 from bogie.units import KMH, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import BogieError, ParameterError
@@ -36,6 +39,7 @@ from vehicle_fmu.parameters import (
 )
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 
 
 # ------------------------------------------------------------------ shared options
@@ -95,6 +99,16 @@ def _positive(name):
     return conv
 
 
+def _integer(name):
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+
+    return conv
+
+
 def _number(name):
     def conv(text):
         try:
@@ -106,6 +120,52 @@ def _number(name):
         return v
 
     return conv
+
+
+def _check_plot_path(args):
+    """Check --plot before any computation (nothing computed is lost to a bad path); returns the file to write.
+
+    A folder (existing, or written with a trailing slash) gets ``COMMAND.png`` inside it; the file's folder
+    must exist and be writable.
+    """
+    if not getattr(args, "plot", None):
+        return None
+    given = args.plot
+    path = Path(given)
+    if path.is_dir() or given.endswith(("/", os.sep)):
+        path = path / f"{args.command}.png"
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ParameterError(f"--plot {given}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ParameterError(f"--plot {given}: cannot write {path} (no write permission)")
+    args.plot = str(path)
+    return args.plot
+
+
+_LABELS = {"conicity": "--conicity", "radius": "--radius", "cant_deficiency": "--cant-deficiency",
+           "speed_kmh": "--speed-kmh", "vmax_kmh": "--vmax-kmh", "scan_step_kmh": "--scan-step-kmh",
+           "tolerance_kmh": "--tolerance-kmh", "n_freq": "--n-freq", "f_min": "--f-min", "f_max": "--f-max",
+           "transition_step": "--step"}
+
+
+def _check_limits(args, **values):
+    """Refuse (ParameterError, every problem at once) inputs outside the plausibility limits of bogie.analysis.limits."""
+    problems = limit_problems(values, _LABELS)
+    if args.command == "stability":
+        problems += grid_problems(vmax=args.vmax_kmh, scan_step=args.scan_step_kmh,
+                                  labels={"scan": "--vmax-kmh / --scan-step-kmh"})
+    if args.command == "transition":
+        span = args.lead_in + args.length + args.curve_length
+        problems += grid_problems(span=span, step=args.step, labels={"distance": "--step"})
+        if args.step > args.length / 10:
+            problems.append(f"--step {args.step:g} m must be <= --length / 10 = {args.length / 10:g} m, so that "
+                            "the transition is resolved")
+    if args.command == "ride" and args.f_min >= args.f_max:
+        problems.append(f"--f-min ({args.f_min:g}) must be below --f-max ({args.f_max:g}) [Hz]")
+    if problems:
+        raise ParameterError(problems)
+    _check_plot_path(args)
 
 
 def _describe(model):
@@ -189,6 +249,7 @@ def cmd_presets(args):
 # ------------------------------------------------------------------ curving
 
 def cmd_curving(args):
+    _check_limits(args, radius=args.radius, conicity=args.conicity, cant_deficiency=args.cant_deficiency)
     model = _build(args)
     results = [steady_curving(model, R, lam, args.cant_deficiency) for R in args.radius for lam in args.conicity]
     clearance = args.flange_clearance_mm * 1e-3
@@ -228,6 +289,7 @@ def cmd_curving(args):
 # ------------------------------------------------------------------ transition
 
 def cmd_transition(args):
+    _check_limits(args, conicity=args.conicity, cant_deficiency=args.cant_deficiency, transition_step=args.step)
     model = _build(args)
     route = thesis_transition_route(args.length, args.y_l, lead_in=args.lead_in, curve_length=args.curve_length)
     results = [kinematic_transition(model, lam, route, step=args.step, cant_deficiency=args.cant_deficiency)
@@ -283,7 +345,27 @@ def _map_axis(spec, what, spacing):
     return name, np.array(values)
 
 
+def _check_map_size(spec):
+    """Refuse a --map naming one axis twice or with more cases than a sweep may have (the one limit MAX_CASES)."""
+    problems = []
+    if spec[0] == spec[4]:
+        problems.append(f"--map names the axis {spec[0]} twice: give two different axes")
+    try:
+        n = int(spec[3]) * int(spec[7])
+    except ValueError:
+        n = None
+    if n is not None and n > MAX_CASES:
+        problems.append(f"--map asks for {spec[3]} x {spec[7]} = {n} cases, more than the limit of {MAX_CASES} "
+                        "(as for sweeps)")
+    if problems:
+        raise ParameterError(problems)
+
+
 def cmd_stability(args):
+    _check_limits(args, conicity=args.conicity, vmax_kmh=args.vmax_kmh, scan_step_kmh=args.scan_step_kmh,
+                  tolerance_kmh=args.tolerance_kmh)
+    if args.map:
+        _check_map_size(args.map)
     model = _build(args)
     kw = dict(vmax=args.vmax_kmh * KMH, scan_step=args.scan_step_kmh * KMH, tolerance=args.tolerance_kmh * KMH)
     if args.map:
@@ -347,6 +429,8 @@ def cmd_stability(args):
 # ------------------------------------------------------------------ ride
 
 def cmd_ride(args):
+    _check_limits(args, speed_kmh=args.speed_kmh, conicity=args.conicity, n_freq=args.n_freq, f_min=args.f_min,
+                  f_max=args.f_max)
     model = _build(args)
     results = [ride_response(model, v * KMH, lam, track=args.track, f_min=args.f_min, f_max=args.f_max, n_freq=args.n_freq)
                for v in args.speed_kmh for lam in args.conicity]
@@ -462,7 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track", default="thesis", help="track PSD: thesis (Table 2.3) or fra1..fra6 (default thesis)")
     p.add_argument("--f-min", type=_positive("--f-min"), default=0.1, help="lowest frequency [Hz] (default 0.1)")
     p.add_argument("--f-max", type=_positive("--f-max"), default=100.0, help="highest frequency [Hz] (default 100)")
-    p.add_argument("--n-freq", type=int, default=2000, help="frequency points (default 2000)")
+    p.add_argument("--n-freq", type=_integer("--n-freq"), default=2000, help="frequency points (default 2000)")
     _output_options(p)
     p.set_defaults(func=cmd_ride)
 
@@ -475,16 +559,23 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        args.func(args)
+        status = args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: one line, the shell's status for SIGINT (a sweep keeps its finished cases)
+        print(f"bogie {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. `bogie ... | head`
+        return 0
+    except OSError as exc:  # a file that cannot be written or read (full disk, permissions): one line
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"bogie {args.command}: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except BogieError as exc:  # the deliberate bad-input errors (bogie_core.errors); anything else is a bug
         problems = getattr(exc, "problems", None)
         msg = "; ".join(problems) if problems else (str(exc) or type(exc).__name__)
         msg = " ".join(part.strip() for part in msg.splitlines() if part.strip())  # one line
         print(f"bogie {args.command}: error: {msg}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except BrokenPipeError:  # e.g. `bogie ... | head`
-        return 0
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":  # pragma: no cover
