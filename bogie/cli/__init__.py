@@ -22,7 +22,7 @@ from bogie.analysis.stability import critical_speed, critical_speed_map, minimum
 from bogie.analysis.transition import kinematic_transition, thesis_transition_route
 from bogie.cli import cosim, sweep
 from bogie.studies.axes import MAX_CASES, parse_axis
-from bogie.studies.executors import process_pool
+from bogie.studies.executors import process_pool, terminate_pool
 from bogie.units import KMH, MM, MRAD, to_kmh_rounded
 from bogie_core.errors import BogieError, ParameterError
 from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses
@@ -373,8 +373,13 @@ def cmd_stability(args):
         yname, ys = _map_axis(args.map[4:], "second", args.map_spacing)
         map_kw = dict(conicity=args.conicity[0], joint_b=model.joint_b, locked_form=model.locked_form, **kw)
         if args.workers > 1:
-            with process_pool(args.workers, spawn=False) as pool:  # no FMU here: fork is safe and quicker
+            pool = process_pool(args.workers, spawn=False)  # no FMU here: fork is safe and quicker
+            try:
                 cmap = critical_speed_map(model.params, xname, xs, yname, ys, executor=pool, **map_kw)
+            except BaseException:  # Ctrl-C or an error: end the workers now, do not wait for the queued cases
+                terminate_pool(pool)
+                raise
+            pool.shutdown()
         else:
             cmap = critical_speed_map(model.params, xname, xs, yname, ys, **map_kw)
         if args.plot:

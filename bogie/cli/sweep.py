@@ -8,6 +8,8 @@ from bogie.studies import builtin_studies, load_study, resolve_study, run_study
 from bogie_core.errors import StudyError
 
 EXIT_BAD_STUDY = 2
+EXIT_CASES_FAILED = 1  # the study ran, and some of its cases failed (recorded with their error)
+EXIT_INTERRUPTED = 130
 
 STUDY_FORMAT = """\
 study file format (TOML, or the same structure in JSON):
@@ -135,12 +137,19 @@ def cmd_sweep(args):
         return
     if args.dask and args.serial:
         raise StudyError("--dask and --serial exclude each other")
+    if args.upload_code and not args.dask:
+        raise StudyError("--upload-code applies to --dask only (it sends the code to Dask workers): add --dask ADDRESS")
     executor = "dask" if args.dask else ("serial" if args.serial else "local")
     out = args.out or f"sweeps/{study.name}"
-    res = run_study(study, out, executor=executor, dask_address=args.dask, workers=args.workers,
-                    progress=not args.no_progress, plots=not args.no_plots, retry_failed=args.retry_failed,
-                    restart=args.restart, fmu_dir=args.fmu_dir, chunk_size=args.chunk_size,
-                    upload_code=args.upload_code)
+    try:
+        res = run_study(study, out, executor=executor, dask_address=args.dask, workers=args.workers,
+                        progress=not args.no_progress, plots=not args.no_plots, retry_failed=args.retry_failed,
+                        restart=args.restart, fmu_dir=args.fmu_dir, chunk_size=args.chunk_size,
+                        upload_code=args.upload_code)
+    except KeyboardInterrupt:
+        print(f"bogie sweep: interrupted; the cases finished so far are kept in {out}/results.csv: run the same "
+              "command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(f"study {study.name}: {res.n_cases} cases, {res.n_computed} computed, {res.n_skipped} already in the "
           f"table, {res.n_failed} failed ({res.wall_time_s:.1f} s)")
     if res.n_dropped:
@@ -150,7 +159,10 @@ def cmd_sweep(args):
     if res.plot_paths:
         print("  plots: " + ", ".join(str(p) for p in res.plot_paths))
     if res.n_failed:
-        print(f"  {res.n_failed} case(s) failed: see the error column", file=sys.stderr)
+        print(f"bogie sweep: {res.n_failed} of {res.n_cases} case(s) failed: see the error column of {res.csv_path}",
+              file=sys.stderr)
+        return EXIT_CASES_FAILED
+    return 0
 
 
 __all__ = ["add_commands", "cmd_sweep", "STUDY_FORMAT", "StudyError"]

@@ -111,6 +111,8 @@ def parse_axis(name, spec, problems) -> tuple:
         problems.append(f"{where}: bad range: num must be an integer >= 1, got {num!r}")
     if has_step and not (is_number(step) and math.isfinite(step) and step != 0):
         problems.append(f"{where}: bad range: step must be a finite non-zero number, got {step!r}")
+    if has_num and isinstance(num, int) and num > MAX_CASES:
+        problems.append(f"{where}: bad range: num = {num} points, more than the limit of {MAX_CASES} cases")
     if len(problems) > n0:
         return None, None
     if has_num and num >= 2 and start == stop:

@@ -20,6 +20,7 @@ import importlib
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import tempfile
 import zipfile
@@ -45,7 +46,20 @@ def process_pool(workers: int, spawn: bool = True) -> ProcessPoolExecutor:
     where the parent holds no FMU (the analyses' maps).
     """
     context = multiprocessing.get_context("spawn") if spawn else None
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_sigint)
+
+
+def _ignore_sigint():
+    """Worker initialiser: Ctrl-C reaches the whole process group; the parent alone handles it (and ends the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def terminate_pool(pool: ProcessPoolExecutor) -> None:
+    """End a process pool now (after Ctrl-C or an error): its worker processes are terminated, queued work cancelled."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 class InProcessExecutor(Executor):
@@ -111,7 +125,7 @@ class CaseExecutor:
         else:
             try:
                 self.client = Client(self.dask_address, timeout=30)
-            except OSError as exc:
+            except (OSError, ValueError, TypeError) as exc:  # unreachable, timed out, or not an address (foo://)
                 raise StudyError(f"cannot reach the Dask scheduler at {self.dask_address!r}: {exc}") from None
         if self.upload_code:
             self.client.upload_file(str(code_archive()))
@@ -139,7 +153,10 @@ class CaseExecutor:
 
     def close(self, cancel=False):
         if self.executor is not None and self.client is None:
-            self.executor.shutdown(wait=True, cancel_futures=cancel)
+            if cancel and isinstance(self.executor, ProcessPoolExecutor):
+                terminate_pool(self.executor)  # do not wait for running cases (Ctrl-C must not hang)
+            else:
+                self.executor.shutdown(wait=True, cancel_futures=cancel)
         if self.client is not None:
             self.client.close()
         if self.cluster is not None:

@@ -7,6 +7,7 @@ where it stopped (:func:`open_table`).
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import math
 import os
@@ -18,6 +19,8 @@ from bogie_core.errors import StudyError
 RESULTS_CSV = "results.csv"
 RESULTS_PARQUET = "results.parquet"
 STUDY_JSON = "study.json"
+#: The lock a running study holds on its output folder (an advisory flock; the file itself stays, empty).
+LOCK_FILE = ".sweep.lock"
 
 
 def table_columns(study: Study) -> list:
@@ -58,17 +61,39 @@ def _parse(text, typ):
     return text
 
 
-def read_rows(path: Path, header: list):
-    """Rows of an existing results.csv as lists of strings (complete rows only) or None when the header differs."""
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            head = next(reader)
-        except StopIteration:
-            return []
-        if head != header:
-            return None
-        return [r for r in reader if len(r) == len(header)]
+def read_rows(path: Path, header: list, types: dict | None = None):
+    """Rows of an existing results.csv as lists of strings (complete rows only) or None when the header differs.
+
+    A row with another number of fields (the half-written last line of an interrupted run) is left out.
+    Raises :class:`StudyError` naming the line when the file is not UTF-8 CSV or, with ``types``
+    ({column: type}), when a complete row holds a value that is not of its column's type.
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            try:
+                head = next(reader)
+            except StopIteration:
+                return []
+            if head != header:
+                return None
+            rows = []
+            for r in reader:
+                if len(r) != len(header):
+                    continue
+                if types:
+                    for h, text in zip(header, r):
+                        try:
+                            _parse(text, types[h])
+                        except ValueError:
+                            raise StudyError(f"{path} line {reader.line_num}: {h} = {text[:40]!r} is not a "
+                                             f"{types[h]}: the table is damaged; repair that line, or --restart "
+                                             "to discard the results") from None
+                rows.append(r)
+            return rows
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise StudyError(f"{path} is not a results table ({type(exc).__name__}: {exc}): repair it, or --restart "
+                         "to discard the results") from None
 
 
 def read_results(path, study: Study | None = None) -> list:
@@ -83,7 +108,7 @@ def read_results(path, study: Study | None = None) -> list:
     path = Path(path)
     if path.is_dir():
         path = path / RESULTS_CSV
-    with open(path, newline="") as fh:
+    with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         head = next(reader)
         rows = [r for r in reader if len(r) == len(head)]
@@ -122,11 +147,32 @@ def write_parquet(study, rows, path) -> bool:
 def write_csv(path, header, rows):
     """Write a whole table atomically (a .part file, then os.replace)."""
     tmp = Path(str(path) + ".part")
-    with open(tmp, "w", newline="") as fh:
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         w.writerows(rows)
     os.replace(tmp, path)
+
+
+def claim_folder(out_dir: Path):
+    """Lock ``out_dir`` for this run (an exclusive, non-blocking flock on :data:`LOCK_FILE`); returns the open lock.
+
+    Two studies started at once into one folder: the second is refused here, before it touches a file
+    of the first. The lock goes with the returned file object (close it, or the process ends).
+
+    Raises
+    ------
+    StudyError
+        The folder is in use by a study running now.
+    """
+    fh = open(out_dir / LOCK_FILE, "a")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise StudyError(f"{out_dir} is in use by another study running now: wait for it to finish or use "
+                         "another output folder") from None
+    return fh
 
 
 def open_table(study: Study, out_dir: Path, restart: bool, retry_failed: bool) -> tuple:
@@ -141,7 +187,7 @@ def open_table(study: Study, out_dir: Path, restart: bool, retry_failed: bool) -
     if restart:
         for p in [csv_path, out_dir / RESULTS_PARQUET] + sorted(out_dir.glob("*.png")):
             p.unlink(missing_ok=True)
-    elif study_path.is_file() and csv_path.is_file():
+    elif study_path.is_file():  # the folder is claimed by a study (with results or not yet): only the same one may go on
         try:
             old = json.loads(study_path.read_text()).get("fingerprint")
         except (OSError, ValueError):
@@ -149,11 +195,14 @@ def open_table(study: Study, out_dir: Path, restart: bool, retry_failed: bool) -
         if old is not None and old != study.fingerprint():
             raise StudyError(f"{out_dir} holds results of a different study (analysis, preset, joint_b, set or "
                              "options differ): use another output folder or --restart to discard them")
-    study_path.write_text(json.dumps(study.to_dict(), indent=1, default=repr))
-    header = [c for c, _ in table_columns(study)]
+    tmp = out_dir / (STUDY_JSON + ".part")
+    tmp.write_text(json.dumps(study.to_dict(), indent=1, default=repr))
+    os.replace(tmp, study_path)
+    columns = table_columns(study)
+    header = [c for c, _ in columns]
     rows = {}
     if csv_path.is_file():
-        old_rows = read_rows(csv_path, header)
+        old_rows = read_rows(csv_path, header, dict(columns))
         if old_rows is None:
             raise StudyError(f"{csv_path} has other columns than this study's table: use another output folder "
                              "or --restart")

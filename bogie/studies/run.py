@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +15,7 @@ from bogie.studies.executors import EXECUTORS, CaseExecutor, auto_chunk_size, en
 from bogie.studies.results import (
     RESULTS_CSV,
     RESULTS_PARQUET,
+    claim_folder,
     format_value,
     open_table,
     read_results,
@@ -109,10 +111,37 @@ def run_study(study: Study, out_dir, executor: str = "local", dask_address: str 
         raise StudyError(f"workers must be an integer >= 1, got {workers!r}")
     if chunk_size is not None and not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise StudyError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if upload_code and executor != "dask":
+        raise StudyError("upload_code (--upload-code) applies to the Dask executor only: add --dask ADDRESS")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise StudyError(f"output folder {out_dir} is a file: give a folder (new or of this study)")
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StudyError(f"cannot create the output folder {out_dir}: {exc.strerror or exc}") from None
+    lock = claim_folder(out_dir)
+    rows = {}
+    try:
+        return _run_claimed(study, out_dir, executor, dask_address, workers, progress, plots, retry_failed,
+                            restart, fmu_dir, chunk_size, upload_code, started, rows)
+    except BaseException:
+        # a run that created its folder and recorded nothing (e.g. an unreachable Dask scheduler) leaves none
+        if created and not rows:
+            lock.close()
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    finally:
+        lock.close()
+
+
+def _run_claimed(study, out_dir, executor, dask_address, workers, progress, plots, retry_failed, restart, fmu_dir,
+                 chunk_size, upload_code, started, rows) -> SweepResult:
+    """:func:`run_study` in its claimed (locked) output folder; ``rows`` collects the table's rows as they come."""
     csv_path, pq_path = out_dir / RESULTS_CSV, out_dir / RESULTS_PARQUET
-    header, rows = open_table(study, out_dir, restart, retry_failed)
+    header, kept = open_table(study, out_dir, restart, retry_failed)
+    rows.update(kept)
     cases = expand_cases(study)
     todo = [c for c in cases if c["case_id"] not in rows]
     n_skipped = len(cases) - len(todo)
@@ -153,7 +182,7 @@ def _run_chunks(executor, spec, bundle, chunks, csv_path, header, rows, n_total,
     values_of = {c["case_id"]: c for ch in chunks for c in ch}
     bar = tqdm(total=n_total, initial=n_skipped, unit="case", desc=desc, disable=not progress, smoothing=0.05,
                dynamic_ncols=True)
-    with open(csv_path, "a", newline="") as fh:
+    with open(csv_path, "a", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
 
         def record(results):

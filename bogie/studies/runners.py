@@ -10,7 +10,10 @@ import atexit
 import json
 import os
 import shutil
+import signal
 import tempfile
+import threading
+from contextlib import contextmanager
 from pathlib import Path
 
 from bogie.analysis.curving import necessary_conicity, steady_curving
@@ -156,6 +159,32 @@ def one_line(exc) -> str:
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 
+@contextmanager
+def _time_limit(seconds, state):
+    """Raise TimeoutError in this thread after ``seconds`` and set ``state["expired"]``.
+
+    Uses SIGALRM, so it applies where the case runs in a process's main thread (the local pool's
+    workers, --serial); a Dask worker runs tasks in threads, where it is a no-op.
+    """
+    usable = (seconds and hasattr(signal, "setitimer")
+              and threading.current_thread() is threading.main_thread())
+    if not usable:
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        state["expired"] = True
+        raise TimeoutError(f"case did not finish within case_timeout_s = {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, float(seconds))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def run_case(study_spec: dict, case: dict, fmu_bundle=None) -> dict:
     """Run one case; never raises for a failing case.
 
@@ -175,12 +204,21 @@ def run_case(study_spec: dict, case: dict, fmu_bundle=None) -> dict:
         ``case_id``, the analysis's figures and ``error`` (None, or ``"ErrorType: message"``
         on one line when the case failed).
     """
+    timeout = study_spec.get("case_timeout_s")
+    state = {"expired": False}
+    out = None
     try:
-        inputs = resolved_inputs(study_spec, case["values"])
-        out = _RUNNERS[study_spec["analysis"]](study_spec, inputs, study_spec["options"], fmu_bundle)
-        out.setdefault("error", None)
-    except Exception as exc:  # one failing case must not stop the others
-        out = {"error": one_line(exc)}
+        with _time_limit(timeout, state):
+            try:
+                inputs = resolved_inputs(study_spec, case["values"])
+                out = _RUNNERS[study_spec["analysis"]](study_spec, inputs, study_spec["options"], fmu_bundle)
+                out.setdefault("error", None)
+            except Exception as exc:  # one failing case must not stop the others
+                out = {"error": one_line(exc)}
+    except TimeoutError:  # the alarm went off between the case's end and the timer's reset
+        state["expired"] = True
+    if state["expired"]:  # whatever the timeout became on its way out (an FMU error, a CoSimulationError)
+        out = {"error": f"TimeoutError: case did not finish within case_timeout_s = {timeout:g} s"}
     out["case_id"] = case["case_id"]
     return out
 

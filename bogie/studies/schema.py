@@ -23,6 +23,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10: the tomli backport (a dependency there)
     import tomli as tomllib
 
+from bogie.analysis.limits import LIMITS
 from bogie.analysis.ride import POINTS, STROKES
 from bogie.cosim.scenarios import CONTROLLER_FMUS
 from bogie.studies.axes import MAX_CASES, Axis, grid, is_number, parse_axis
@@ -57,6 +58,14 @@ INPUTS = {
     "seed": ("-", "seed", "irregularity seed (integer >= 0)"),
     "controller": ("", "controller", "controller FMU: a built-in name or a path to an .fmu"),
 }
+#: Largest seed a co-simulation case may have: the track FMU's seed is an FMI 2.0 Integer (a 32-bit
+#: fmi2Integer), and a larger value would wrap silently at that boundary (seed 2**32 + 1 ran as seed 1).
+FMI_INTEGER_MAX = 2 ** 31 - 1
+
+#: Default per-case timeout [s] by per-case cost (the study key ``case_timeout_s`` overrides it): a case
+#: that runs longer is recorded with a timeout error and the others go on.
+DEFAULT_CASE_TIMEOUT_S = {"small": 300.0, "large": 3600.0}
+
 # Study-level choices that may also be axes (categorical)
 CHOICES = {
     "preset": "vehicle parameter preset",
@@ -197,7 +206,8 @@ ANALYSES = {a.name: a for a in [
         joint_b=False, per_case_cost="large"),
 ]}
 
-_TOP_KEYS = ("name", "description", "analysis", "preset", "joint_b", "set", "axes", "options", "plots")
+_TOP_KEYS = ("name", "description", "analysis", "preset", "joint_b", "set", "axes", "options", "plots",
+             "case_timeout_s")
 
 
 def vehicle_names():
@@ -245,6 +255,7 @@ class Study:
     description: str = ""
     source: str | None = None
     controller_paths: tuple = ()
+    case_timeout_s: float = DEFAULT_CASE_TIMEOUT_S["small"]
 
     @property
     def n_cases(self) -> int:
@@ -258,11 +269,12 @@ class Study:
         """The plain, picklable dict that :func:`run_case` needs (no file paths of the client but FMU ones)."""
         return {"name": self.name, "analysis": self.analysis, "preset": self.preset, "joint_b": self.joint_b,
                 "fixed": dict(self.fixed), "options": dict(self.options),
-                "controller_paths": dict(self.controller_paths), "fmu_dir": None}
+                "controller_paths": dict(self.controller_paths), "fmu_dir": None,
+                "case_timeout_s": self.case_timeout_s}
 
     def fingerprint(self) -> str:
         """Hash of everything but the axes: two studies with the same fingerprint may share an output folder."""
-        d = {k: v for k, v in self.spec().items() if k not in ("name", "fmu_dir", "controller_paths")}
+        d = {k: v for k, v in self.spec().items() if k not in ("name", "fmu_dir", "controller_paths", "case_timeout_s")}
         return digest(d)
 
     def with_num(self, num: int) -> "Study":
@@ -274,6 +286,9 @@ class Study:
             if a.spacing in ("linear", "log"):
                 a = Axis(a.name, tuple(grid(a.values[0], a.values[-1], num, a.spacing == "log")), a.spacing)
             axes.append(a)
+        n = math.prod(len(a.values) for a in axes)
+        if n > MAX_CASES:
+            raise StudyError([f"--num {num}: {n} cases is more than the limit of {MAX_CASES}"], self.source)
         return dataclasses.replace(self, axes=tuple(axes))
 
     def to_dict(self) -> dict:
@@ -282,12 +297,16 @@ class Study:
                 "preset": self.preset, "joint_b": self.joint_b, "set": dict(self.fixed),
                 "axes": {a.name: {"values": list(a.values), "spacing": a.spacing} for a in self.axes},
                 "options": dict(self.options), "plots": list(self.plots), "source": self.source,
-                "fingerprint": self.fingerprint(), "n_cases": self.n_cases}
+                "case_timeout_s": self.case_timeout_s, "fingerprint": self.fingerprint(), "n_cases": self.n_cases}
 
 
 
-def _check_value(name, value, ctx, problems, where, base_dir):
+def _check_value(name, value, ctx, problems, where, base_dir, analysis=None):
     """Append a problem when ``value`` is not valid for ``name``; returns the normalised value."""
+    if name in ("preset", "joint_b", "locked_form") and not isinstance(value, str):
+        hint = " (to sweep it, give the list in [axes])" if isinstance(value, list) and where == name else ""
+        problems.append(f"{where}: {name} must be a name (a string), got {value!r}{hint}")
+        return value
     if name == "preset":
         if value not in PRESETS:
             problems.append(f"{where}: unknown preset {value!r}{did_you_mean(value, PRESETS)}; "
@@ -320,6 +339,9 @@ def _check_value(name, value, ctx, problems, where, base_dir):
             value = int(value)
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
             problems.append(f"{where}: seed must be an integer >= 0, got {value!r}")
+        elif value > FMI_INTEGER_MAX:
+            problems.append(f"{where}: seed {value} is above {FMI_INTEGER_MAX}, the largest FMI Integer (32-bit) "
+                            "the track FMU takes; it would wrap to another seed")
         return value
     if not (is_number(value) and math.isfinite(value)):
         problems.append(f"{where}: {name} must be a finite number, got {value!r}")
@@ -331,6 +353,10 @@ def _check_value(name, value, ctx, problems, where, base_dir):
             problems.append(f"{where}: {name} must be > 0 [{unit}], got {value:g}")
         elif kind == "nonzero" and value == 0:
             problems.append(f"{where}: {name} must be non-zero [{unit}], got 0")
+        elif name in LIMITS:  # the plausibility limits of the small-angle linear model (bogie.analysis.limits)
+            p = LIMITS[name].problem(value)
+            if p:
+                problems.append(f"{where}: {p}")
         return value
     if name in PARAMETER_SPECS:
         spec = PARAMETER_SPECS[name]
@@ -369,6 +395,8 @@ def _options(analysis, given, problems):
         elif kind == "count":
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 2):
                 problems.append(f"{where} must be an integer >= 2, got {v!r}")
+            elif k in LIMITS and LIMITS[k].problem(v):
+                problems.append(f"options: {LIMITS[k].problem(v)}")
         elif kind == "route":
             if not isinstance(v, str) or (v not in ROUTES and not v.lstrip().startswith("{")):
                 problems.append(f"{where}: unknown route {v!r}{did_you_mean(v, ROUTES)}; use one of {', '.join(ROUTES)} "
@@ -382,6 +410,8 @@ def _options(analysis, given, problems):
                 problems.append(f"{where} must be > 0, got {v!r}")
             elif kind == "nonnegative" and v < 0:
                 problems.append(f"{where} must be >= 0, got {v!r}")
+            elif k in LIMITS and LIMITS[k].problem(v):
+                problems.append(f"options: {LIMITS[k].problem(v)}")
             else:
                 v = float(v)
         out[k] = v
@@ -527,12 +557,17 @@ def _validate(data, base_dir=None):
         n = math.prod(len(a.values) for a in axes)
         if n > MAX_CASES:
             problems.append(f"{n} cases is more than the limit of {MAX_CASES}")
+    timeout = data.get("case_timeout_s")
+    if timeout is None:
+        timeout = DEFAULT_CASE_TIMEOUT_S[analysis.per_case_cost] if analysis else DEFAULT_CASE_TIMEOUT_S["small"]
+    elif not (is_number(timeout) and math.isfinite(timeout) and timeout > 0):
+        problems.append(f"case_timeout_s must be a number of seconds > 0, got {timeout!r}")
     if problems:
         return problems, None
     study = Study(name=name, analysis=aname, preset=preset, joint_b=joint_b if analysis.joint_b else None,
                   axes=tuple(axes), fixed=tuple(fixed.items()), options=tuple(options.items()),
                   plots=tuple(plots), description=description,
-                  controller_paths=tuple(sorted(ctx["controller_paths"].items())))
+                  controller_paths=tuple(sorted(ctx["controller_paths"].items())), case_timeout_s=float(timeout))
     return [], study
 
 
@@ -568,7 +603,12 @@ def study_from_dict(data, source=None, base_dir=None) -> Study:
 
 
 def _parse_file(path: Path):
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StudyError([f"not UTF-8 text (byte {exc.start}): a study file is UTF-8 TOML or JSON"], str(path)) from None
+    except OSError as exc:
+        raise StudyError([f"cannot read the file: {exc.strerror or exc}"], str(path)) from None
     if path.suffix.lower() == ".json":
         try:
             return json.loads(text)
