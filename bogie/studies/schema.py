@@ -525,7 +525,7 @@ def _validate(data, base_dir=None):
     names = set(fixed) | {a.name for a in axes}
     problems += derived_parameter_conflicts(names)
     presets = next((list(a.values) for a in axes if a.name == "preset"), [preset])
-    types = {PRESETS[p].vehicle_type for p in presets if p in PRESETS}
+    types = {PRESETS[p].vehicle_type for p in presets if isinstance(p, str) and p in PRESETS}
     lever = set(DERIVED_PARAMETERS) & names
     for t in sorted(types):
         if lever and not t.startswith("model"):
