@@ -1,8 +1,9 @@
 """Issue 10, analysis and study side: nothing lost, nothing hangs, nothing silently wrong.
 
-Every test here reproduces one reported defect (issue 10, items 3, 6, 7, 8, 11 and 16) and failed on
-commit ad2f4d1. Computations that the defect would start (hours, or a MemoryError) are replaced by a
-spy that fails the test at once, so a regression fails fast instead of hanging.
+Each test that cites an item reproduces that defect (issue 10, items 3, 6, 7, 8, 11 and 16) and failed
+on commit ad2f4d1; three guards (the small-angle radius limit, a plausible run, 64-bit seeds in numpy)
+passed there too and say so. Computations that a defect would start (hours, or a MemoryError) are
+replaced by a spy that fails the test at once, so a regression fails fast instead of hanging.
 """
 import fcntl
 import json
