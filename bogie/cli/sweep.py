@@ -20,6 +20,8 @@ study file format (TOML, or the same structure in JSON):
   preset      = "model-1-set-2"          # base preset (`bogie presets`); may instead be an axis
   joint_b     = "free"                   # free | locked (conventional form); not for cosim; may be an axis
   plots       = ["critical_speed_kmh"]   # optional: figures to plot (default per analysis)
+  case_timeout_s = 300                   # optional: a case running longer is recorded as a timeout
+                                         #   error (default 300 s; 3600 s for cosim)
 
   [set]                                  # fixed values applied to every case
   conicity = 0.2
@@ -54,7 +56,9 @@ names for [set] and [axes]:
 
 A study with an unknown name, an empty axis, a bad range (missing start/stop, num < 1, a log range
 through 0, step the wrong way) or out-of-range values is refused before anything runs, with every
-problem listed (exit status 2).
+problem listed (exit status 2), as are values outside the plausibility limits of the small-angle
+linear model (bogie/analysis/limits.py: e.g. conicity <= 1, |radius| >= 50 m). Exit status 1 when
+some cases failed, 130 after Ctrl-C (finished cases kept: rerun to resume).
 
 output (--out, default sweeps/NAME): results.csv (a row per case: case_id, the axis values, the
 figures and error; appended as cases finish, so an interrupted run resumes where it stopped: cases
