@@ -61,7 +61,7 @@ def test_choice_number_takes_precedence_and_bad_numbers_are_named():
     with pytest.raises(ParameterError) as err:
         TrackModel({"route_number": 9, "irregularities_number": -1})
     text = str(err.value)
-    assert "route_number: must be 0..3, got 9" in text and "irregularities_number: must be 0..8, got -1" in text
+    assert f"route_number: must be 0..{len(ROUTE_CHOICES)}, got 9" in text and "irregularities_number: must be 0..8, got -1" in text
     assert resolve_choice({"preset": "conventional", "preset_number": 0}, "preset", VEHICLE) == ("conventional", None)
     assert choice_parameters("route", "reverse-curves", TRACK) == {"route_number": 3}
     assert choice_parameters("route", '{"sections": []}', TRACK) == {"route": '{"sections": []}'}
