@@ -34,6 +34,8 @@ from bogie_core.names import (
     MODE_CONVENTIONAL,
     MODE_PERFECT_STEERING,
     MODE_RESTORING,
+    SLOPE_PREFIX,
+    VEHICLE_INPUT_SLOPES,
     VEHICLE_REAL_INPUTS,
     WHEELSETS,
 )
@@ -83,6 +85,17 @@ def _o(name, unit, description, type_="Real"):
     return Variable(name, type_, "output", unit, description)
 
 
+_PER_SECOND = {"1/m": "1/(m.s)", "rad": "rad/s", "m": "m/s", "rad/s": "rad/s^2", "m/s": "m/s^2"}
+
+
+def _slopes(variables, make):
+    """The first-order-hold slope variables of ``variables`` (see :data:`bogie_core.names.VEHICLE_INPUT_SLOPES`)."""
+    by = {v.name: v for v in variables}
+    return [make(SLOPE_PREFIX + n, _PER_SECOND[by[n].unit],
+                 f"slope of {n} over the coming communication step, (value at its end - value now) / step; "
+                 "zero holds the input over the step") for n in VEHICLE_REAL_INPUTS]
+
+
 # ------------------------------------------------------------------------------------------- track
 TRACK = tuple(
     [
@@ -99,6 +112,8 @@ TRACK = tuple(
         _p("min_wavelength", "Real", "m", "shortest irregularity wavelength synthesised", 1.5),
         _p("max_wavelength", "Real", "m", "longest irregularity wavelength synthesised", 300.0),
         _p("g", "Real", "m/s^2", "gravity for the cant deficiency", 9.81),
+        _p("communication_step", "Real", "s", "communication step the slope outputs are taken over at the start "
+           "time (after each step: over the step just made, a fixed-step host assumed)", 0.01),
         _o("distance", "m", "arc length of the carbody centre"),
         _o("curvature", "1/m", "track curvature at the carbody centre (+ = left-hand curve)"),
         _o("curvature_preview", "1/m", "track curvature preview_distance ahead of the leading wheelset"),
@@ -116,6 +131,7 @@ TRACK = tuple(
     + [_o(f"crosslevel_{w}", "m", f"track cross-level irregularity z_c = (z_R - z_L)/2 at wheelset {w[1]} (Eq. 1-3)")
        for w in WHEELSETS]
 )
+TRACK = TRACK + tuple(_slopes(TRACK, _o))
 
 # ----------------------------------------------------------------------------------------- vehicle
 VEHICLE = tuple(
@@ -146,6 +162,7 @@ VEHICLE = tuple(
           COMMAND_LOCK, "Integer") for s in LEVER_SLOTS]
     + [_i(f"restoring_force_{s}", "N", f"restoring force at joint B of lever {s} (d from joint A), "
           "positive turning the lever positive") for s in LEVER_SLOTS]
+    + _slopes([v for v in TRACK if v.causality == "output"], lambda n, u, d: _i(n, u, d))
     + [_o(d, "m" if d.startswith("y") else "rad", f"coordinate {d} relative to its local track frame (Eq. 2-27)")
        for d in DOFS]
     + [_o(f"lateral_displacement_{w}", "m", f"wheelset {w[1]} lateral displacement from the track centre")
@@ -238,6 +255,9 @@ def _check_vehicle_input_order():
     names = real_inputs[:len(VEHICLE_REAL_INPUTS)]
     if names != VEHICLE_REAL_INPUTS:  # the vehicle's (37,) input vector is read in this order
         raise AssertionError(f"vehicle contract inputs {names} differ from names.VEHICLE_REAL_INPUTS")
+    slopes = tuple(n for n in real_inputs if n.startswith(SLOPE_PREFIX))
+    if slopes != VEHICLE_INPUT_SLOPES:  # the (37,) slope vector is read in this order
+        raise AssertionError(f"vehicle contract slope inputs {slopes} differ from names.VEHICLE_INPUT_SLOPES")
 
 
 _check_vehicle_input_order()

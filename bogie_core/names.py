@@ -9,7 +9,8 @@ inboard, trailing outboard, trailing inboard lever (Model I). Model II has one l
 from __future__ import annotations
 
 __all__ = ["WHEELSETS", "BOGIES", "LEVER_SLOTS", "BODIES_WITH_FRAMES", "FLOOR_POINTS", "DOFS",
-           "VEHICLE_REAL_INPUTS", "INPUT_VECTOR_SLICES", "N_VEHICLE_REAL_INPUTS",
+           "VEHICLE_REAL_INPUTS", "INPUT_VECTOR_SLICES", "N_VEHICLE_REAL_INPUTS", "VEHICLE_INPUT_SLOPES",
+           "SLOPE_PREFIX",
            "JOINT_B_FREE", "JOINT_B_RESTORING", "JOINT_B_LOCKED", "COMMAND_FREE", "COMMAND_LOCK",
            "MODE_CONVENTIONAL", "MODE_PERFECT_STEERING", "MODE_RESTORING"]
 
@@ -38,6 +39,14 @@ VEHICLE_REAL_INPUTS = (tuple(f"curvature_{w}" for w in WHEELSETS) + ("cant_defic
                        + tuple(f"alignment_{w}" for w in WHEELSETS)
                        + tuple(f"crosslevel_{w}" for w in WHEELSETS))
 N_VEHICLE_REAL_INPUTS = len(VEHICLE_REAL_INPUTS)  # 37
+
+#: Prefix of the first-order-hold slope variables (issue 9).
+SLOPE_PREFIX = "slope_"
+#: The slopes of :data:`VEHICLE_REAL_INPUTS` over the coming communication step, (u(t + h) - u(t)) / h, in the
+#: same order: track outputs and vehicle inputs of the same names. A vehicle whose slopes stay zero (an importer
+#: that leaves them unconnected) holds its inputs over each step (zero-order hold); with them it integrates
+#: the inputs as linear within the step (first-order hold).
+VEHICLE_INPUT_SLOPES = tuple(SLOPE_PREFIX + n for n in VEHICLE_REAL_INPUTS)
 
 
 def _slices():

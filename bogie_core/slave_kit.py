@@ -14,6 +14,7 @@ pythonfmu 0.7.0 facts handled here (see the README's FMI notes):
 from __future__ import annotations
 
 import math
+import operator
 
 from pythonfmu import (
     Boolean,
@@ -95,6 +96,83 @@ def register_contract(slave, interface, store: ContractValues):
             kwargs.update(causality=Fmi2Causality.output, initial=Fmi2Initial.exact,
                           variability=Fmi2Variability.continuous if v.type == "Real" else Fmi2Variability.discrete)
         slave.register_variable(_TYPES[v.type](v.name, **kwargs))
+
+
+def _all_finite(vals) -> bool:
+    try:
+        return math.isfinite(math.fsum(vals))
+    except OverflowError:  # finite values whose partial sums overflow: checked one by one
+        return False
+
+
+def install_vectorised_access(slave, store: ContractValues, needs_refresh=None):
+    """Replace pythonfmu's per-variable get/set of Real, Integer and Boolean values by vectorised ones.
+
+    pythonfmu 0.7.0 answers every fmi2Get*/fmi2Set* with one Python call ``get_real(vrs)`` /
+    ``set_real(vrs, values)`` that calls one getter or setter a variable (0.3-0.4 us each). These read and write
+    ``store.values`` for all the requested value references at once through a cached ``operator.itemgetter``
+    (0.05-0.08 us a variable); the checks stay: a non-finite Real is rejected exactly as by
+    :meth:`ContractValues.setter` (the whole call then goes value by value), and a read of a variable for which
+    ``needs_refresh(name)`` is true first runs ``store.refresh`` (lazily computed outputs, when the store has
+    one). Call it after :func:`register_contract`; every variable of ``slave`` must be backed by ``store``.
+    """
+    names = {vr: var.name for vr, var in slave.vars.items()}
+    types = {vr: type(var).__name__ for vr, var in slave.vars.items()}
+    setters = {vr: var.setter for vr, var in slave.vars.items()}
+    values = store.values
+    get_cache, set_cache = {}, {}
+
+    def plan_get(vrs, type_name):
+        for vr in vrs:
+            if types.get(vr) != type_name:
+                raise TypeError(f"Variable with valueReference={vr} is not of type {type_name}!")
+        keys = [names[vr] for vr in vrs]
+        fetch = operator.itemgetter(*keys) if len(keys) > 1 else (lambda d, _k=keys[0]: (d[_k],))
+        refresh = needs_refresh is not None and any(needs_refresh(k) for k in keys)
+        return fetch, refresh
+
+    def make_get(type_name):
+        def get(vrs):
+            key = (type_name, tuple(vrs))
+            entry = get_cache.get(key)
+            if entry is None:
+                if not vrs:
+                    return []
+                entry = get_cache[key] = plan_get(vrs, type_name)
+            fetch, refresh = entry
+            if refresh and getattr(store, "refresh", None) is not None:
+                run, store.refresh = store.refresh, None
+                run()
+            return list(fetch(values))
+
+        return get
+
+    def make_set(type_name, cast):
+        def set_(vrs, vals):
+            key = (type_name, tuple(vrs))
+            keys = set_cache.get(key)
+            if keys is None:
+                for vr in vrs:
+                    if types.get(vr) != type_name:
+                        raise TypeError(f"Variable with valueReference={vr} is not of type {type_name}!")
+                keys = set_cache[key] = tuple(names[vr] for vr in vrs)
+            if type_name == "Real":
+                if _all_finite(vals):
+                    values.update(zip(keys, vals))
+                    if store.bad:
+                        for k in keys:
+                            store.bad.pop(k, None)
+                    return
+                for vr, v in zip(vrs, vals):  # a non-finite value among them: one by one, rejected as usual
+                    setters[vr](v)
+                return
+            values.update(zip(keys, map(cast, vals)))
+
+        return set_
+
+    slave.get_real, slave.set_real = make_get("Real"), make_set("Real", float)
+    slave.get_integer, slave.set_integer = make_get("Integer"), make_set("Integer", int)
+    slave.get_boolean, slave.set_boolean = make_get("Boolean"), make_set("Boolean", bool)
 
 
 def log_error(slave, message: str):

@@ -38,6 +38,7 @@ from bogie_core.contracts import CONTROLLER
 from bogie_core.slave_kit import (
     ContractValues,
     guard_library_exit,
+    install_vectorised_access,
     log_error,
     log_info,
     register_contract,
@@ -107,6 +108,9 @@ class ControllerSlave(Fmi2Slave):
         self._store = ContractValues(CONTROLLER + ctrl.extra_parameters)
         register_contract(self, CONTROLLER, self._store)
         register_contract(self, ctrl.extra_parameters, self._store)
+        install_vectorised_access(self, self._store)
+        # the setters stay this class's methods (they turn a failed set into a refused step) around the fast ones
+        self._fast_set_real, self._fast_set_integer = self.__dict__.pop("set_real"), self.__dict__.pop("set_integer")
         self._params = None
         self._state = None
         self._config_error = None  # permanent: every do_step is refused
@@ -157,14 +161,14 @@ class ControllerSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         try:
-            super().set_real(vrs, values)
+            self._fast_set_real(vrs, values)
         except Exception as exc:  # noqa: BLE001 -- e.g. an unknown value reference: refuse the next step
             self._store.rejected.append(f"fmi2SetReal failed: {exc!r}")
             self._refuse_next = True
 
     def set_integer(self, vrs, values):
         try:
-            super().set_integer(vrs, values)
+            self._fast_set_integer(vrs, values)
         except Exception as exc:  # noqa: BLE001
             self._store.rejected.append(f"fmi2SetInteger failed: {exc!r}")
             self._refuse_next = True

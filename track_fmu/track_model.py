@@ -11,6 +11,7 @@ import math
 
 from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK
 from bogie_core.errors import ParameterError
+from bogie_core.names import SLOPE_PREFIX, VEHICLE_REAL_INPUTS
 
 WHEELSETS = ("w1", "w2", "w3", "w4")
 #: Irregularity source name meaning "perfect track" (outputs zero).
@@ -26,6 +27,8 @@ N_COMPONENTS = 2000
 
 _PARAMETERS = tuple(v.name for v in TRACK if v.causality == "parameter")
 _OUTPUTS = tuple(v.name for v in TRACK if v.causality == "output")
+#: The outputs that also go out as slopes over the coming step (first-order hold, issue 9).
+SLOPED_OUTPUTS = VEHICLE_REAL_INPUTS
 
 
 def body_offsets(l0: float, a: float) -> dict:
@@ -132,7 +135,7 @@ class TrackModel:
                     for k in params if k not in p]
         p.update({k: v for k, v in params.items() if k in p})
         self.params = p
-        for name in ("speed", "a", "l0", "min_wavelength", "max_wavelength", "g"):
+        for name in ("speed", "a", "l0", "min_wavelength", "max_wavelength", "g", "communication_step"):
             if not _finite(p[name]) or p[name] <= 0:
                 problems.append(f"parameter {name}: must be a finite number > 0, got {p[name]!r}")
         for name in ("start_distance", "irregularity_scale", "preview_distance"):
@@ -160,6 +163,7 @@ class TrackModel:
             raise ParameterError(problems)
 
         self.speed = float(p["speed"])
+        self.communication_step = float(p["communication_step"])
         self.start_distance = float(p["start_distance"])
         self.g = float(p["g"])
         import numpy as np
@@ -267,9 +271,30 @@ class TrackModel:
                 out[f"crosslevel_{w}"] = cro[:, i]
         return out
 
-    def outputs(self, t: float) -> dict:
-        """Every TRACK output at time t, by name (plain floats)."""
-        return {k: float(a[0]) for k, a in self.outputs_batch([t]).items()}
+    def outputs_on_grid(self, start_time: float, step: float, k0: int, n: int) -> dict:
+        """Every TRACK output, slopes included, at the n grid times t_k = start_time + k step, k = k0..k0+n-1.
+
+        The slope of an output u is (u(t_{k+1}) - u(t_k)) / step: the input of a first-order hold over the
+        coming step of a fixed-step host (issue 9). Time is t0 + k h, never summed.
+
+        Returns
+        -------
+        dict
+            {name: ndarray (n,)}
+        """
+        import numpy as np
+
+        ks = k0 + np.arange(n + 1)
+        out = self.outputs_batch(start_time + ks * step)
+        for name in SLOPED_OUTPUTS:
+            out[SLOPE_PREFIX + name] = np.diff(out[name]) / step
+        return {k: a[:n] for k, a in out.items()}
+
+    def outputs(self, t: float, step: float | None = None) -> dict:
+        """Every TRACK output at time t, by name (plain floats); slopes over ``step`` [s]
+        (default the ``communication_step`` parameter)."""
+        return {k: float(a[0]) for k, a in
+                self.outputs_on_grid(t, self.communication_step if step is None else step, 0, 1).items()}
 
     def describe(self) -> str:
         p = self.params

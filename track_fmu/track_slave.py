@@ -53,6 +53,7 @@ from bogie_core.contracts import TRACK
 from bogie_core.slave_kit import (
     ContractValues,
     guard_library_exit,
+    install_vectorised_access,
     keep_script_namespace_alive,
     log_error,
     log_info,
@@ -78,11 +79,13 @@ class BogieTrack(Fmi2Slave):
         guard_library_exit(self)  # pythonfmu 0.7.0 exit crash (slave_support)
         self._store = ContractValues(TRACK)
         register_contract(self, TRACK, self._store)
+        install_vectorised_access(self, self._store)
         self._model = None
         self._error = None
         self._start_time = 0.0
         self._stop_time = None
         self._time = 0.0
+        self._step = None  # the last step size (the slopes are taken over it), None before the first step
 
     # --------------------------------------------------------------------- FMI callbacks
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -112,7 +115,7 @@ class BogieTrack(Fmi2Slave):
 
     # ------------------------------------------------------------------------ state hooks
     def _get_fmu_state(self):
-        return {"time": float(self._time), "start_time": float(self._start_time),
+        return {"time": float(self._time), "step": self._step, "start_time": float(self._start_time),
                 "stop_time": self._stop_time, "parameters": self._parameter_values(),
                 "initialised": self._model is not None, "error": self._error}
 
@@ -133,7 +136,8 @@ class BogieTrack(Fmi2Slave):
             if self._model is None or self._model.params != self._parameter_values():
                 self._initialise(self._parameter_values(), start, self._stop_time)
             if self._model is not None:
-                self._publish(float(state["time"]))
+                self._step = state.get("step")
+                self._publish(float(state["time"]), self._step)
         except Exception as exc:
             self._fail(f"restoring the FMU state failed: {exc!r}")
 
@@ -156,8 +160,9 @@ class BogieTrack(Fmi2Slave):
 
     _BATCH = 2000  # steps tabulated at once on the communication grid
 
-    def _publish(self, t):
-        self._store.values.update(self._model.outputs(t))
+    def _publish(self, t, step=None):
+        """Outputs at t, with the slopes over ``step`` (default the communication_step parameter)."""
+        self._store.values.update(self._model.outputs(t, step))
         self._time = t
 
     def _publish_step(self, current_time, step_size):
@@ -166,15 +171,19 @@ class BogieTrack(Fmi2Slave):
         The outputs are computed in batches of _BATCH steps of the same size; a value depends only on its
         grid time, so a restored state reproduces the run bit for bit.
         """
-        k = round((current_time - self._start_time) / step_size) + 1
         cache = getattr(self, "_cache", None)
+        # hosts pass h = t_next - t, which differs from the nominal step in the last bits: the batch is
+        # reused for a step within 1e-9 relative of the one it was built for (and on its grid)
+        if cache is not None and abs(step_size - cache["h"]) <= 1e-9 * cache["h"]:
+            step_size = cache["h"]
+        k = round((current_time - self._start_time) / step_size) + 1
         if cache is None or cache["h"] != step_size or not (cache["k0"] <= k < cache["k0"] + cache["n"]):
-            ks = k + np.arange(self._BATCH)
-            batch = self._model.outputs_batch(self._start_time + ks * step_size)
+            batch = self._model.outputs_on_grid(self._start_time, step_size, k, self._BATCH)
             cache = self._cache = {"h": step_size, "k0": k, "n": self._BATCH, "names": list(batch),
                                    "rows": np.column_stack(list(batch.values()))}
         self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
         self._time = self._start_time + k * step_size
+        self._step = step_size
 
     def _fail(self, message):
         self._model = None

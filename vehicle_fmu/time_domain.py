@@ -15,10 +15,17 @@ The massless levers' angles theta are algebraic. Per lever, joint B is
   in): theta is then held at its value; the pin carries T = (E_tq (q + qbar) +
   E_tt theta) / d, and the pin forces of Eq. (7-1) follow from |T|.
 
-Each communication step holds the inputs (zero-order hold) and advances the
-state with the exact discretisation exp(A h) of the linear system of the current
-joint-B configuration (cached per configuration and step size): the creep
-damping 2 f22 / v is far too stiff for explicit small steps at low speed.
+Each communication step takes the track inputs as linear within the step
+(first-order hold: the values at its start and their slopes over it; zero slopes
+hold them, zero-order hold) and the controller's restoring forces as held, and
+advances the state with the exact discretisation of the linear system of the
+current joint-B configuration (Phi = exp(A h) and the FOH input matrices of
+:func:`vehicle_fmu.state_space.discretise_foh`, cached per configuration and
+step size): the creep damping 2 f22 / v is far too stiff for explicit small
+steps at low speed. A restoring lever that reaches the lock tolerance inside a
+step locks there: the step is split at the crossing (found on the lever's joint-B
+displacement, linear within the step) and the rest of it runs in the locked
+configuration, so the lock time does not depend on the communication step.
 """
 from __future__ import annotations
 
@@ -26,11 +33,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from bogie_core.errors import InstabilityError, ParameterError
 
 from .assembly import build_vehicle, irregularity_input_matrix
+from .state_space import discretise_foh
 from .forcing import cant_deficiency_force, curvature_creep_force
 from .topology import DOF_NAMES, N_DOF
 
@@ -265,13 +272,19 @@ class VehicleSimulator:
         self.restoring = np.zeros(self.n_levers)
         self.pin_T = np.zeros(self.n_levers)
         self.inputs = TrackInputs.straight()
+        self._du = np.zeros(N_INPUTS)  # slopes of the track inputs over the coming step (zero: held)
         self._xdot = np.zeros(2 * N_DOF)
         self._rate_inputs = None
 
     # ------------------------------------------------------------------ configuration matrices
-    def _configuration(self, h):
-        key = ((self.lever_state == LOCKED).tobytes(), h)
-        cfg = self._cache.get(key)
+    def _configuration(self, h, cache=True):
+        """Matrices of the current joint-B configuration for a step of h [s]; cached when ``cache``.
+
+        The key is h to 1e-12 s: hosts step with t_next - t, which differs from the nominal step in its last
+        bits (the matrices of the first such h serve them all).
+        """
+        key = ((self.lever_state == LOCKED).tobytes(), round(h * 1e12))
+        cfg = self._cache.get(key) if cache else None
         if cfg is not None:
             return cfg
         free = np.array([s != LOCKED for s in self.lever_state], dtype=bool)
@@ -295,19 +308,17 @@ class VehicleSimulator:
         A[n:, n:] = -self._Minv[:, None] * self._D
         B = np.zeros((2 * n, n))
         B[n:, :] = np.diag(self._Minv)
-        aug = np.zeros((3 * n, 3 * n))
-        aug[:2 * n, :2 * n] = A * h
-        aug[:2 * n, 2 * n:] = B * h
-        ex = scipy.linalg.expm(aug)
-        Phi, Gamma = ex[:2 * n, :2 * n], ex[:2 * n, 2 * n:]
+        Phi, Gamma, Gamma1 = discretise_foh(A, B, h)
         # the force is linear in the (37,) input vector u: Q = G_u u + force_FB d F_B - E_ql theta_lock,
-        # so one step is x <- Phi x + (Gamma G_u) u + ... (the matrices per configuration, built once)
+        # so one step is x <- Phi x + (Gamma G_u) u + (Gamma1 G_u) (u_end - u) + ... (first-order hold of the
+        # track inputs, the restoring force and locked angles held; the matrices per configuration, built once)
         G_u = self._G_u_fixed - E_eff @ self._S_frame
         E_ql = Eqt[:, locked].copy()
         cfg = {"free": free, "any_free": any_free, "any_locked": any_locked,
                "free_idx": np.flatnonzero(free), "locked_idx": np.flatnonzero(locked),
                "E_eff": E_eff, "force_FB": force_FB, "E_ql": E_ql, "A": A, "B": B, "G_u": G_u,
-               "Phi": Phi, "Gamma_u": Gamma @ G_u, "Gamma_FB": Gamma @ force_FB * d, "Gamma_L": -Gamma @ E_ql}
+               "Phi": Phi, "Gamma_u": Gamma @ G_u, "Gamma_du": Gamma1 @ G_u, "Gamma_FB": Gamma @ force_FB * d,
+               "Gamma_L": -Gamma @ E_ql}
         if any_free:
             # lever balance of the free levers: theta_f = gain (q + qbar) + Ef^-1 d F_B, qbar = S_frame u
             cfg.update(theta_x=gain, theta_u=gain @ self._S_frame, theta_r=Ef_inv * d)
@@ -336,9 +347,14 @@ class VehicleSimulator:
         self.set_input_vector(inputs.vector(), commands, restoring_forces)
         self._inputs = inputs
 
-    def set_input_vector(self, u: np.ndarray, commands, restoring_forces):
-        """:meth:`set_inputs` with the track inputs as one (37,) vector (:data:`INPUT_VECTOR_SLICES`)."""
+    def set_input_vector(self, u: np.ndarray, commands, restoring_forces, slopes=None):
+        """:meth:`set_inputs` with the track inputs as one (37,) vector (:data:`INPUT_VECTOR_SLICES`).
+
+        ``slopes`` (37,) are the inputs' rates over the coming step [unit/s] (first-order hold: the inputs
+        reach u + h slopes at its end); None or zeros hold them (zero-order hold).
+        """
         self._u = u
+        self._du = self._du * 0.0 if slopes is None else slopes
         self._inputs = None  # TrackInputs views, made when asked for
         slot_of = self._slot_of_lever
         self.commands = np.array([commands[s] for s in slot_of], dtype=int)
@@ -353,10 +369,32 @@ class VehicleSimulator:
                 self.lever_state[i] = RESTORING
 
     def step(self, h: float):
-        """Advance one communication step of ``h`` seconds with the inputs held."""
-        cfg = self._configuration(h)
-        u = self._u
-        x = cfg["Phi"] @ self.x + cfg["Gamma_u"] @ u
+        """Advance one communication step of ``h`` seconds.
+
+        The track inputs go linearly from u to u + h slopes (first-order hold; zero slopes hold them), the
+        restoring forces and the locked angles are held. A restoring lever whose joint-B displacement d theta
+        enters the lock tolerance inside the step locks at that instant (the step is split there); afterwards
+        the inputs are those at the end of the step.
+        """
+        u, du = self._u, self._du
+        if RESTORING in self.lever_state.tolist():
+            x, u_end, cfg, restoring, theta_lock = self._step_with_locking(h, u, du)
+        else:
+            x, u_end, cfg, restoring, theta_lock = self._advance(self._configuration(h), self.x, u, du, h)
+        self.x = x
+        self._u, self._inputs = u_end, None
+        self._rate_inputs = (cfg, u_end, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
+        self._update_levers(cfg, u_end, restoring, theta_lock)
+        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:  # also catches NaN
+            raise InstabilityError(self._instability_message(cfg))
+
+    def _advance(self, cfg, x, u, du, h):
+        """x after h [s] from x with the inputs u + s du (0 <= s <= h), in configuration ``cfg``."""
+        x = cfg["Phi"] @ x + cfg["Gamma_u"] @ u
+        u_end = u
+        if du.any():
+            x += cfg["Gamma_du"] @ (h * du)
+            u_end = u + h * du
         restoring = theta_lock = None
         if cfg["any_free"]:
             restoring = self.restoring[cfg["free_idx"]]
@@ -364,16 +402,54 @@ class VehicleSimulator:
         if cfg["any_locked"]:
             theta_lock = self.theta_lock[cfg["locked_idx"]]
             x += cfg["Gamma_L"] @ theta_lock
-        self.x = x
-        self._rate_inputs = (cfg, u, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
-        self._update_levers(cfg, u, restoring, theta_lock)
-        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:  # also catches NaN
-            raise InstabilityError(self._instability_message(cfg))
-        # locking changes the configuration: take effect from the next step
-        for i in range(self.n_levers):
-            if self.lever_state[i] == RESTORING and abs(self.params.d * self.theta[i]) <= self.lock_tolerance:
-                self.lever_state[i] = LOCKED
-                self.theta_lock[i] = self.theta[i]
+        return x, u_end, cfg, restoring, theta_lock
+
+    def _free_lever_angles(self, cfg, x, u):
+        """Angles [rad] of the free (and restoring) levers at state x and inputs u, in cfg["free_idx"] order."""
+        return (cfg["theta_x"] @ x[:N_DOF] + cfg["theta_u"] @ u
+                + cfg["theta_r"] @ self.restoring[cfg["free_idx"]])
+
+    def _step_with_locking(self, h, u, du):
+        """:meth:`step` when a lever is restoring: split the step where a lever enters the lock tolerance."""
+        d, tol = self.params.d, self.lock_tolerance
+        x, t_done, full = self.x, 0.0, True
+        while True:
+            cfg = self._configuration(h - t_done, cache=full)
+            free = cfg["free_idx"]
+            theta_a = self._free_lever_angles(cfg, x, u) if cfg["any_free"] else None
+            x_b, u_b, cfg, restoring, theta_lock = self._advance(cfg, x, u, du, h - t_done)
+            events = []  # (fraction of the rest of the step, lever)
+            if cfg["any_free"]:
+                theta_b = self._free_lever_angles(cfg, x_b, u_b)
+                for j, lever in enumerate(free):
+                    if self.lever_state[lever] != RESTORING:
+                        continue
+                    a, b = abs(d * theta_a[j]), abs(d * theta_b[j])
+                    if a <= tol:
+                        events.append((0.0, lever, theta_a[j]))
+                    elif b <= tol or theta_a[j] * theta_b[j] < 0:  # entered the band, or passed through it
+                        span = a - b if theta_a[j] * theta_b[j] >= 0 else a + b
+                        events.append(((a - tol) / span, lever, None))
+            if not events:
+                return x_b, u_b, cfg, restoring, theta_lock
+            fraction, lever, theta_now = min(events)
+            s = fraction * (h - t_done)
+            if s > 1e-12 * h:  # advance to the crossing, then lock there
+                cfg_s = self._configuration(s, cache=False)
+                x, u, cfg_s, _, _ = self._advance(cfg_s, x, u, du, s)
+                theta_now = self._free_lever_angles(cfg_s, x, u)[list(cfg_s["free_idx"]).index(lever)]
+                t_done += s
+                full = False
+            self.lever_state[lever] = LOCKED
+            self.theta_lock[lever] = theta_now
+            if t_done >= h * (1 - 1e-12):
+                cfg = self._configuration(h, cache=True)  # the locked configuration at the end of the step
+                return x, u, cfg, *self._held(cfg)
+
+    def _held(self, cfg):
+        restoring = self.restoring[cfg["free_idx"]] if cfg["any_free"] else None
+        theta_lock = self.theta_lock[cfg["locked_idx"]] if cfg["any_locked"] else None
+        return restoring, theta_lock
 
     def _update_levers(self, cfg, u, restoring, theta_lock):
         """Lever angles [rad] and pin forces [N] at the new state: the free levers' balance

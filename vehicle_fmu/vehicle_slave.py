@@ -7,9 +7,11 @@ import numpy as np
 from pythonfmu import Fmi2Slave
 
 from bogie_core.contracts import LEVER_SLOTS, VEHICLE
+from bogie_core.names import VEHICLE_INPUT_SLOPES
 from bogie_core.slave_kit import (
     ContractValues,
     guard_library_exit,
+    install_vectorised_access,
     keep_script_namespace_alive,
     log_error,
     register_contract,
@@ -60,6 +62,8 @@ class BogieVehicle(Fmi2Slave):
 
         self.store = _LazyOutputs(VEHICLE, VehicleSimulator.FAST_OUTPUT_NAMES)
         register_contract(self, VEHICLE, self.store)
+        lazy = {v.name for v in VEHICLE if v.causality == "output"} - self.store.fast - {"distance"}
+        install_vectorised_access(self, self.store, lazy.__contains__)
         self.sim = None
         self.error = None
 
@@ -106,6 +110,7 @@ class BogieVehicle(Fmi2Slave):
     _COMMANDS = [f"jointB_command_{s}" for s in LEVER_SLOTS]
     _FORCES = [f"restoring_force_{s}" for s in LEVER_SLOTS]
     _real_inputs_of = staticmethod(operator.itemgetter(*_REAL_INPUTS))
+    _slopes_of = staticmethod(operator.itemgetter(*VEHICLE_INPUT_SLOPES))
     _commands_of = staticmethod(operator.itemgetter(*_COMMANDS))
     _forces_of = staticmethod(operator.itemgetter(*_FORCES))
 
@@ -137,7 +142,7 @@ class BogieVehicle(Fmi2Slave):
             if problems:
                 log_error(self, f"t={current_time:g} s: step refused: " + "; ".join(problems))
                 return False
-            self.sim.set_input_vector(u, commands, forces)
+            self.sim.set_input_vector(u, commands, forces, np.array(self._slopes_of(v), dtype=float))
             self.sim.step(step_size)
             self._publish(current_time + step_size)
             return True

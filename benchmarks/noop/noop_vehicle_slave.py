@@ -5,6 +5,7 @@ from bogie_core.contracts import VEHICLE
 from bogie_core.slave_kit import (
     ContractValues,
     guard_library_exit,
+    install_vectorised_access,
     keep_script_namespace_alive,
     register_contract,
 )
@@ -20,6 +21,7 @@ class NoopVehicle(Fmi2Slave):
         guard_library_exit(self)
         self.store = ContractValues(VEHICLE)
         register_contract(self, VEHICLE, self.store)
+        install_vectorised_access(self, self.store)  # the same kit as the real FMUs
 
     def do_step(self, current_time, step_size):
         return True

@@ -50,7 +50,10 @@ def add_commands(sub):
         p.add_argument("--irregularities", help="none, thesis, fra1..fra6 (default fra6)")
         p.add_argument("--seed", type=int, help="irregularity seed (default 1)")
         p.add_argument("--stop-time", type=float, help="stop time [s] (default: end of the route)")
-        p.add_argument("--step-size", type=float, help="communication step [s] (default 0.001)")
+        p.add_argument("--step-size", type=float, help="communication step [s] (default 0.01, with first-order-hold "
+                                                       "track inputs; 0.001 is the former 1 ms mode)")
+        p.add_argument("--input-hold", choices=("first-order", "zero-order"),
+                       help="track inputs linear within a step (the slopes connected; default) or held over it")
         p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="master algorithm (default jacobi)")
         p.set_defaults(func=cmd_run if run else cmd_export_ssp)
 
@@ -98,7 +101,7 @@ def _system(args):
         changes["overrides"] = args.set
     if args.speed_kmh is not None:
         changes["speed"] = args.speed_kmh / 3.6
-    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm"):
+    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.controller:
@@ -128,7 +131,8 @@ def cmd_run(args):
         sys.stdout.write("\n")
         return
     print(f"co-simulated {summary['simulated_time_s']:.3f} s in {summary['wall_time_s']:.1f} s "
-          f"({summary['real_time_factor']:.1f}x real time), {summary['steps']} steps of {summary['step_size_s']:g} s")
+          f"({summary['real_time_factor']:.1f}x real time in the stepping loop), {summary['steps']} steps of "
+          f"{summary['step_size_s']:g} s, {summary.get('input_hold', 'zero-order')} hold")
     if "max_abs_lateral_displacement_mm" in summary:
         print(f"max |wheelset lateral displacement| {summary['max_abs_lateral_displacement_mm']:.2f} mm, "
               f"max |attack angle| {summary['max_abs_attack_angle_mrad']:.3f} mrad")

@@ -21,7 +21,6 @@ imports the physics.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import shutil
@@ -33,7 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from bogie_core.contracts import INTERFACES
+from bogie.cosim.stepping import Recorder, SteppingLoop
 from bogie_core.errors import CoSimulationError, SystemDescriptionError
+from bogie_core.names import SLOPE_PREFIX
 
 _TYPES = ("Real", "Integer", "Boolean")
 
@@ -133,6 +134,13 @@ def check_system(system) -> list:
 
 # ------------------------------------------------------------------------------------- runtime
 
+def input_hold(connections) -> str:
+    """"first-order" when a connection carries a slope variable (:data:`bogie_core.names.SLOPE_PREFIX`), else
+    "zero-order": how the consumers see their inputs within a step."""
+    return ("first-order" if any(c.end_variable.startswith(SLOPE_PREFIX) for c in connections)
+            else "zero-order")
+
+
 class _Block:
     """Preallocated value-reference and value arrays for one FMI type of one instance."""
 
@@ -222,7 +230,7 @@ class Master:
     output_interval : float
         Recording interval [s]; rounded to a whole number of steps.
     record : list of "component.variable", optional
-        Variables recorded in the CSV; default every Real/Integer output.
+        Variables recorded in the CSV; default every Real/Integer output but the first-order-hold slopes.
     monitor : list of "component.variable", optional
         Fetched every step for the summary (maxima and mode changes); by default
         the vehicle's wheelset displacements and attack angles and the
@@ -260,45 +268,25 @@ class Master:
                    "stop_time_s": t0 + n_steps * h, "components": {c.name: Path(c.fmu_path).name
                                                                  for c in sysd.components}}
         csv_file = None
-        n_done = 0
+        loop = None
         started = wallclock.perf_counter()
-        monitor_state = None
         try:
             self._instantiate(extract, tmp)
             self._initialise(t0, t0 + n_steps * h)
-            exchange = self._plan_exchange()
             record = self._plan_record()
-            monitor_state = self._plan_monitor()
+            order = list(getattr(sysd, "order", None) or [c.name for c in sysd.components])
+            loop = SteppingLoop(self.instances, order, sysd.algorithm, sysd.connections, self._monitored())
+            summary["input_hold"] = input_hold(sysd.connections)
             csv_file = open(csv_path, "w", newline="")
-            writer = csv.writer(csv_file)
-            writer.writerow(["time"] + [f"{i}.{n}" for i, n, _ in record["columns"]])
-            self._get_outputs(exchange, list(self.instances.values()))
-            self._write_row(writer, csv_file, record, t0)
-            self._update_monitor(monitor_state, t0)
+            recorder = Recorder(self.instances, record["columns"], csv_file)
+            loop.fetch_all(t0)
+            recorder.write(t0)
+            loop.monitor.update(t0)
             bar = self._progress_bar(n_steps)
-            order = [self.instances[n] for n in (getattr(sysd, "order", None) or [c.name for c in sysd.components])]
-            for n in range(n_steps):
-                t = t0 + n * h
-                if sysd.algorithm == "jacobi":
-                    for inst in order:
-                        self._set_inputs(exchange, inst)
-                    for inst in order:
-                        self._do_step(inst, t, h)
-                    self._get_outputs(exchange, order)
-                else:
-                    for inst in order:
-                        self._set_inputs(exchange, inst)
-                        self._do_step(inst, t, h)
-                        self._get_outputs(exchange, [inst])
-                n_done = n + 1
-                t_new = t0 + n_done * h
-                self._update_monitor(monitor_state, t_new)
-                if n_done % every == 0 or n_done == n_steps:
-                    self._write_row(writer, csv_file, record, t_new)
-                if bar is not None and n_done % 100 == 0:
-                    bar.update(100)
+            loop.run(t0, h, n_steps, recorder, every,
+                     None if bar is None else (lambda done: bar.update(done - bar.n)))
             if bar is not None:
-                bar.update(n_done - bar.n)
+                bar.update(loop.n_done - bar.n)
                 bar.close()
             summary["status"] = "completed"
         except SystemDescriptionError:
@@ -309,12 +297,16 @@ class Master:
             raise
         finally:
             wall = wallclock.perf_counter() - started
+            n_done = loop.n_done if loop is not None else 0
             summary["simulated_time_s"] = n_done * h
             summary["steps"] = n_done
             summary["wall_time_s"] = wall
-            summary["real_time_factor"] = (n_done * h / wall) if wall > 0 else None
-            if monitor_state is not None:
-                summary.update(self._monitor_summary(monitor_state))
+            # the stepping loop alone (start-up, FMU loading and clean-up excluded)
+            loop_wall = loop.loop_wall_time if loop is not None else 0.0
+            summary["loop_wall_time_s"] = loop_wall
+            summary["real_time_factor"] = (n_done * h / loop_wall) if loop_wall > 0 else None
+            if loop is not None:
+                summary.update(self._monitor_summary(loop.monitor))
             if csv_file is not None:
                 csv_file.close()
             self._free_all()
@@ -426,9 +418,9 @@ class Master:
                     raise SystemDescriptionError(f"record: unknown variable {item}")
                 columns.append((comp, var, inst.vars[var].type))
         else:
-            for inst in self.instances.values():
+            for inst in self.instances.values():  # the first-order-hold slopes are not results
                 for v in inst.md.modelVariables:
-                    if v.causality == "output" and v.type in ("Real", "Integer"):
+                    if v.causality == "output" and v.type in ("Real", "Integer") and not v.name.startswith(SLOPE_PREFIX):
                         columns.append((inst.name, v.name, v.type))
         blocks = {}
         for comp, var, t in columns:
@@ -441,7 +433,9 @@ class Master:
                     index[(comp, n)] = (t, k)
         return {"columns": columns, "blocks": built, "index": index}
 
-    def _plan_monitor(self):
+    def _monitored(self):
+        """The monitored outputs as (component, variable): the given ones, or by default the vehicle's
+        wheelset displacements, attack angles and joint-B states and the controller's modes, when present."""
         wanted = self.monitor
         if wanted is None:
             wanted = []
@@ -451,18 +445,13 @@ class Master:
                                                                         "jointB_state_L"))]
             if "controller" in self.instances:
                 wanted += [f"controller.{n}" for n in self.instances["controller"].vars if n.startswith("mode_")]
-        cols = []
+        out = []
         for item in wanted:
             comp, _, var = item.partition(".")
             inst = self.instances.get(comp)
-            if inst is not None and var in inst.vars:
-                cols.append((comp, var, inst.vars[var].type))
-        blocks = {}
-        for comp, var, t in cols:
-            blocks.setdefault(comp, {}).setdefault(t, []).append(var)
-        built = {c: {t: (names, self.instances[c].block(names, t)) for t, names in by_t.items()}
-                 for c, by_t in blocks.items()}
-        return {"blocks": built, "peak": {}, "prev": {}, "changes": []}
+            if inst is not None and var in inst.vars and inst.vars[var].type in ("Real", "Integer", "Boolean"):
+                out.append((comp, var))
+        return out
 
     def _progress_bar(self, n_steps):
         if not self.progress:
@@ -486,18 +475,6 @@ class Master:
             raise CoSimulationError(f"component {inst.name} failed in {what} at t = {t:.6g} s "
                                     f"(FMI status {getattr(exc, 'status', '?')}): {said}") from None
 
-    def _do_step(self, inst, t, h):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            inst.fmu.fmi2DoStep(inst.fmu.component, t, h, 1)
-        except FMICallException as exc:
-            if getattr(exc, "status", None) == 4:
-                inst.fatal = True
-            said = " | ".join(inst.messages[-5:]) or "no message"
-            raise CoSimulationError(f"component {inst.name} failed in fmi2DoStep at t = {t:.6g} s "
-                                    f"(FMI status {getattr(exc, 'status', '?')}): {said}") from None
-
     def _get_outputs(self, exchange, insts):
         for inst in insts:
             for t, (_, block) in exchange["out"].get(inst.name, {}).items():
@@ -509,48 +486,10 @@ class Master:
                 block.np[dst_idx] = exchange["out"][src][t][1].np[src_idx]
             inst.set(block, t)
 
-    def _write_row(self, writer, fh, record, t):
-        values = {}
-        for comp, by_t in record["blocks"].items():
-            inst = self.instances[comp]
-            for typ, block in by_t.items():
-                inst.get(block, typ)
-        row = [repr(float(t))]
-        for comp, var, typ in record["columns"]:
-            _, k = record["index"][(comp, var)]
-            val = record["blocks"][comp][typ].np[k]
-            row.append(repr(float(val)) if typ == "Real" else str(int(val)))
-        writer.writerow(row)
-        fh.flush()
-        return values
-
-    def _update_monitor(self, state, t):
-        """Fetch the monitored outputs; keep running maxima (reals) and record changes (integers)."""
-        for comp, by_t in state["blocks"].items():
-            inst = self.instances[comp]
-            for typ, (names, block) in by_t.items():
-                inst.get(block, typ)
-                key = (comp, typ)
-                if typ == "Real":
-                    peak = state["peak"].get(key)
-                    absval = np.abs(block.np)
-                    state["peak"][key] = absval if peak is None else np.maximum(peak, absval)
-                else:
-                    last = state["prev"].get(key)
-                    now = block.np.copy()
-                    if last is not None and np.any(now != last):
-                        for k in np.nonzero(now != last)[0]:
-                            state["changes"].append({"time_s": round(t, 9), "variable": f"{comp}.{names[k]}",
-                                                     "from": int(last[k]), "to": int(now[k])})
-                    state["prev"][key] = now
-
-    def _monitor_summary(self, state):
-        mx = {}
-        for (comp, typ), peak in state["peak"].items():
-            names = state["blocks"][comp][typ][0]
-            mx.update({f"{comp}.{n}": float(v) for n, v in zip(names, peak)})
-        out = {"max_abs": mx, "mode_changes": [c for c in state["changes"] if ".mode_" in c["variable"]],
-               "joint_b_changes": [c for c in state["changes"] if ".jointB_state_" in c["variable"]]}
+    def _monitor_summary(self, monitor):
+        mx = monitor.peaks()
+        out = {"max_abs": mx, "mode_changes": [c for c in monitor.changes if ".mode_" in c["variable"]],
+               "joint_b_changes": [c for c in monitor.changes if ".jointB_state_" in c["variable"]]}
         lat = [v for k, v in mx.items() if ".lateral_displacement_w" in k]
         att = [v for k, v in mx.items() if ".attack_angle_w" in k]
         if lat:
