@@ -115,7 +115,8 @@ def test_process_exit_after_an_fmu_is_clean(built_fmus, tmp_path):
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_cosimulation_matches_monolithic(fmu_dir, tmp_path, algorithm):
-    # Issue 3: wheelset displacements within 1 % of their peak at the default step (1 ms, Jacobi). Reference:
+    # Issue 3: wheelset displacements within 1 % of their peak at the default step (issue 9: 10 ms with
+    # first-order-hold track inputs; Jacobi and Gauss-Seidel). Reference:
     # the same physics integrated by Radau (rtol 1e-8; self-converged to 1e-10 m) with the track forcing on a
     # 0.5 ms spline; joint B
     # free throughout (always-free controller), the thesis transition into a curve, FRA class-6 irregularities.
@@ -123,7 +124,9 @@ def test_cosimulation_matches_monolithic(fmu_dir, tmp_path, algorithm):
     track = {"route": "thesis-transition", "irregularities": "fra6", "seed": 5, "start_distance": 60.0}
     system = standard_system(fmu_dir, route=track["route"], irregularities="fra6", seed=5, start_distance=60.0,
                              controller="always-free", stop_time=stop, initial_joint_b=0, algorithm=algorithm)
+    assert system.step_size == 0.01
     res = run(system, tmp_path, output_interval=0.01)
+    assert res.summary["input_hold"] == "first-order"
     d = read_results(res.csv_path)
     times = d["time"]
     ref = simulate_monolithic("model-2-set-2", "", SPEED, 0.2, "free", track, times)
@@ -133,6 +136,60 @@ def test_cosimulation_matches_monolithic(fmu_dir, tmp_path, algorithm):
         peak = np.abs(mono).max()
         assert peak > 1e-3  # the run does move the wheelsets (mm)
         assert np.abs(co - mono).max() <= 0.01 * peak, (i, np.abs(co - mono).max(), peak)
+
+
+def test_ten_ms_first_order_hold_matches_a_quarter_ms_run(fmu_dir, tmp_path):
+    # Issue 9: over the first 15 s of the default route (it includes the unlock), the default 10 ms step with
+    # first-order-hold inputs gives the peak |lateral displacement| and |attack angle| within 0.25 % of a
+    # 0.25 ms run of the same scenario, and the same mode changes within 20 ms.
+    runs = {}
+    for h in (0.01, 0.25e-3):
+        system = default_scenario(fmu_dir, stop_time=15.0, step_size=h)
+        runs[h] = run(system, tmp_path / f"h{h:g}", output_interval=0.5).summary
+    coarse, fine = runs[0.01], runs[0.25e-3]
+    assert coarse["step_size_s"] == 0.01 and coarse["input_hold"] == "first-order"
+    for key in ("max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad"):
+        assert abs(coarse[key] - fine[key]) <= 0.0025 * fine[key], (key, coarse[key], fine[key])
+    seq = lambda s: [(c["variable"], c["from"], c["to"]) for c in s["mode_changes"]]  # noqa: E731
+    assert seq(coarse) == seq(fine) and seq(fine), (seq(coarse), seq(fine))
+    assert any(c["to"] == 1 for c in fine["mode_changes"])  # the unlock is inside the 15 s
+    for a, b in zip(coarse["mode_changes"], fine["mode_changes"]):
+        assert abs(a["time_s"] - b["time_s"]) <= 0.020, (a, b)
+
+
+def test_unconnected_slopes_give_zero_order_hold(fmu_dir, tmp_path):
+    # Issue 9: an importer that leaves the slope inputs unconnected (zero) gets zero-order hold: at 10 ms the
+    # held irregularities and curvature cost 1.1-3.9 % of the peak lateral displacement (the issue's figures),
+    # far more than the first-order hold's 0.25 % budget.
+    peaks = {}
+    for hold in ("first-order", "zero-order"):
+        system = default_scenario(fmu_dir, stop_time=15.0, input_hold=hold)
+        res = run(system, tmp_path / hold, output_interval=0.5)
+        assert res.summary["input_hold"] == hold
+        peaks[hold] = res.summary["max_abs_lateral_displacement_mm"]
+    assert abs(peaks["zero-order"] - peaks["first-order"]) >= 0.005 * peaks["first-order"], peaks
+
+
+def test_one_step_makes_twelve_fmi_calls(fmu_dir, tmp_path):
+    # Issue 9: the lean loop folds the monitored signals into the exchange blocks and shares the buffers, so
+    # the default system makes 3 fmi2DoStep and 9 get/set calls a step (12, from 15+ before).
+    from bogie.cosim.stepping import SteppingLoop
+
+    master = Master(default_scenario(fmu_dir, stop_time=0.05), tmp_path, progress=False)
+    from fmpy import extract
+
+    try:
+        master._instantiate(extract, tmp_path / "unzip")
+        master._initialise(0.0, 0.05)
+        loop = SteppingLoop(master.instances, ["track", "controller", "vehicle"], "jacobi",
+                            master.system.connections, master._monitored())
+        assert loop.plan.n_calls() == 9
+        loop.fetch_all(0.0)
+        loop.run(0.0, 0.01, 5)
+        # the monitored outputs came with the exchange calls
+        assert loop.n_done == 5 and loop.monitor.peaks()["vehicle.lateral_displacement_w1"] > 0
+    finally:
+        master._free_all()
 
 
 R_END = 305.3159628032211  # end radius of the thesis's cubic parabola (L = 100 m, y_L = 5.7 m)

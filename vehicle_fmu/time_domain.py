@@ -270,9 +270,11 @@ class VehicleSimulator:
         self.theta_lock = np.zeros(self.n_levers)
         self.theta = np.zeros(self.n_levers)
         self.restoring = np.zeros(self.n_levers)
-        self.pin_T = np.zeros(self.n_levers)
+        self._pin_T = np.zeros(self.n_levers)
+        self._pin_inputs = None  # what the locked levers' pin forces are computed from, when an output asks
         self.inputs = TrackInputs.straight()
-        self._du = np.zeros(N_INPUTS)  # slopes of the track inputs over the coming step (zero: held)
+        self._du = None  # slopes of the track inputs over the coming step (None: held)
+        self._last_commands = None
         self._xdot = np.zeros(2 * N_DOF)
         self._rate_inputs = None
 
@@ -354,12 +356,17 @@ class VehicleSimulator:
         reach u + h slopes at its end); None or zeros hold them (zero-order hold).
         """
         self._u = u
-        self._du = self._du * 0.0 if slopes is None else slopes
+        self._du = slopes  # None: held
         self._inputs = None  # TrackInputs views, made when asked for
         slot_of = self._slot_of_lever
-        self.commands = np.array([commands[s] for s in slot_of], dtype=int)
+        lever_commands = [commands[s] for s in slot_of]
         self.restoring = np.array([restoring_forces[s] for s in slot_of], dtype=float)
-        self._apply_commands()
+        # the same commands again change no lever state (a freed lever stays free, a commanded one is
+        # restoring or locked): applied when they change, or when the states were restored
+        if lever_commands != self._last_commands:
+            self.commands = np.array(lever_commands, dtype=int)
+            self._last_commands = lever_commands
+            self._apply_commands()
 
     def _apply_commands(self):
         for i in range(self.n_levers):
@@ -385,14 +392,15 @@ class VehicleSimulator:
         self._u, self._inputs = u_end, None
         self._rate_inputs = (cfg, u_end, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
         self._update_levers(cfg, u_end, restoring, theta_lock)
-        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:  # also catches NaN
+        limit = self.divergence_limit
+        if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
             raise InstabilityError(self._instability_message(cfg))
 
     def _advance(self, cfg, x, u, du, h):
         """x after h [s] from x with the inputs u + s du (0 <= s <= h), in configuration ``cfg``."""
         x = cfg["Phi"] @ x + cfg["Gamma_u"] @ u
         u_end = u
-        if du.any():
+        if du is not None:
             x += cfg["Gamma_du"] @ (h * du)
             u_end = u + h * du
         restoring = theta_lock = None
@@ -459,11 +467,27 @@ class VehicleSimulator:
         if restoring is not None:
             free = cfg["free_idx"]
             self.theta[free] = cfg["theta_x"] @ q + cfg["theta_u"] @ u + cfg["theta_r"] @ restoring
-            self.pin_T[free] = 0.0
+            self._pin_T[free] = 0.0
         if theta_lock is not None:
             locked = cfg["locked_idx"]
             self.theta[locked] = theta_lock
-            self.pin_T[locked] = cfg["pin_x"] @ q + cfg["pin_u"] @ u + cfg["pin_l"] @ theta_lock
+            self._pin_inputs = (cfg, q, u, theta_lock)  # pin forces: outputs only, computed when asked for
+        else:
+            self._pin_inputs = None
+
+    @property
+    def pin_T(self) -> np.ndarray:
+        """Force of each lever on its pin [N] (zero when not locked), at the end of the last step."""
+        if self._pin_inputs is not None:
+            cfg, q, u, theta_lock = self._pin_inputs
+            self._pin_T[cfg["locked_idx"]] = cfg["pin_x"] @ q + cfg["pin_u"] @ u + cfg["pin_l"] @ theta_lock
+            self._pin_inputs = None
+        return self._pin_T
+
+    @pin_T.setter
+    def pin_T(self, value):
+        self._pin_T = np.asarray(value, dtype=float)
+        self._pin_inputs = None
 
     def _instability_message(self, cfg):
         w, V = np.linalg.eig(cfg["A"])
@@ -578,6 +602,7 @@ class VehicleSimulator:
         self._xdot = np.array(state["xdot"], dtype=float)
         self._rate_inputs = None
         self.lever_state = np.array(state["lever_state"], dtype=int)
+        self._last_commands = None  # apply the next commands to the restored states
         self.theta_lock = np.array(state["theta_lock"], dtype=float)
         self.theta = np.array(state["theta"], dtype=float)
         self.pin_T = np.array(state["pin_T"], dtype=float)

@@ -142,7 +142,8 @@ class BogieVehicle(Fmi2Slave):
             if problems:
                 log_error(self, f"t={current_time:g} s: step refused: " + "; ".join(problems))
                 return False
-            self.sim.set_input_vector(u, commands, forces, np.array(self._slopes_of(v), dtype=float))
+            slopes = self._slopes_of(v)  # all zero (unconnected): zero-order hold
+            self.sim.set_input_vector(u, commands, forces, np.array(slopes, dtype=float) if any(slopes) else None)
             self.sim.step(step_size)
             self._publish(current_time + step_size)
             return True

@@ -351,11 +351,12 @@ class Master:
             inst.instantiated = True
 
     def _initialise(self, t0, t_stop):
-        """FMI 2 start-up: setupExperiment, start values, enter initialisation, then exit in the system's order.
+        """FMI 2 start-up: setupExperiment, start values, enter initialisation, then exit in component order.
 
         After each FMU exits initialisation its connected outputs are passed to the FMUs still in
         initialisation mode, so the initial outputs travel downstream (track -> controller -> vehicle in the
-        standard system) and every FMU starts from its sources' real initial values.
+        standard system) and every FMU starts from its sources' real initial values. (The components' order,
+        not the Gauss-Seidel stepping order: that one may step a source after its consumers.)
         """
         for inst in self.instances.values():
             self._call(inst, "setupExperiment", t0, lambda: inst.fmu.setupExperiment(startTime=t0, stopTime=t_stop))
@@ -363,7 +364,7 @@ class Master:
                 self._call(inst, f"set start value of {name}", t0, lambda n=name, v=value: _set_start_value(inst, n, v))
             self._call(inst, "fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
         exchange = self._plan_exchange()
-        order = list(getattr(self.system, "order", None) or [c.name for c in self.system.components])
+        order = [c.name for c in self.system.components]
         self._get_outputs(exchange, list(self.instances.values()))  # provisional values of everyone
         for inst in self.instances.values():
             self._set_inputs(exchange, inst)

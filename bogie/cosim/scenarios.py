@@ -27,6 +27,11 @@ from bogie_core.names import SLOPE_PREFIX
 DEFAULT_SPEED = 80.0 / 3.6  # m/s
 #: The default communication step [s] (the one source: the SSD's DefaultExperiment is written from it).
 DEFAULT_STEP_SIZE = 0.01
+#: The Gauss-Seidel order of the standard system. The controller steps first (the vehicle then sees the commands
+#: and forces it has just computed from the vehicle's outputs at the start of the step) and the track last: the
+#: track is a function of time, so stepped first it would hand the vehicle its values and slopes at the *end*
+#: of the step, which a first-order hold takes as those at its start (a whole step late).
+GAUSS_SEIDEL_ORDER = ("controller", "vehicle", "track")
 #: Input holds of :func:`standard_system`: with the slope connections or without them.
 INPUT_HOLDS = ("first-order", "zero-order")
 CONTROLLER_FMUS = {
@@ -80,7 +85,7 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
              if input_hold == "first-order" or not c[3].startswith(SLOPE_PREFIX)]
     return SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),
                              step_size=step_size, stop_time=stop_time, start_time=0.0, algorithm=algorithm,
-                             order=("track", "controller", "vehicle") if algorithm == "gauss-seidel" else None)
+                             order=GAUSS_SEIDEL_ORDER if algorithm == "gauss-seidel" else None)
 
 
 def default_scenario(fmu_dir=DEFAULT_DEST, **changes):

@@ -37,6 +37,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bogie.cosim.scenarios import DEFAULT_STEP_SIZE
 from bogie_core.errors import StudyError
 
 __all__ = [
@@ -61,6 +62,10 @@ INPUTS = {
     "cant_deficiency": ("rad", "any", "cant deficiency phi_d"),
     "seed": ("-", "seed", "irregularity seed (integer >= 0)"),
     "controller": ("", "controller", "controller FMU: a built-in name or a path to an .fmu"),
+    "step_size": ("s", "positive", "co-simulation communication step"),
+    "algorithm": ("", "algorithm", "co-simulation master algorithm: jacobi or gauss-seidel"),
+    "input_hold": ("", "input_hold", "track inputs of the vehicle within a step: first-order (the slopes "
+                                     "connected) or zero-order (held)"),
 }
 # Study-level choices that may also be axes (categorical)
 CHOICES = {
@@ -163,7 +168,8 @@ def _cosim_figures(opts):
             Figure("max_abs_attack_angle_mrad", "float", "mrad", "largest |wheelset attack angle|"),
             Figure("mode_changes", "int", "", "number of controller mode changes"),
             Figure("joint_b_changes", "int", "", "number of joint-B state changes"),
-            Figure("first_mode_change_s", "float", "s", "time of the first mode change (empty = none)")]
+            Figure("first_mode_change_s", "float", "s", "time of the first mode change (empty = none)"),
+            Figure("real_time_factor", "float", "-", "simulated time / wall time of the stepping loop")]
 
 
 _FIGURES = {"critical-speed": _cs_figures, "ride": _ride_figures, "curving": _curving_figures,
@@ -196,14 +202,13 @@ ANALYSES = {a.name: a for a in [
         "model-1-set-2", ("max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad")),
     Analysis(
         "cosim", "co-simulation of the default scenario (bogie.cosim.scenarios.default_scenario, bogie.cosim.master.Master)",
-        {"speed_kmh": 80.0, "conicity": 0.2, "controller": "curve-detection", "seed": 1},
+        {"speed_kmh": 80.0, "conicity": 0.2, "controller": "curve-detection", "seed": 1,
+         "step_size": DEFAULT_STEP_SIZE, "algorithm": "jacobi", "input_hold": "first-order"},
         {"scenario": ("default", ("default",), "built-in scenario"),
          "stop_time": (None, "positive-or-none", "stop time [s] (default: the route's end)"),
          "start_distance": (20.0, "nonnegative", "carbody start position along the route [m]"),
-         "step_size": (1e-3, "positive", "communication step [s]"),
          "route": ("default", "route", "route name (track_fmu.routes) or JSON"),
          "irregularities": ("fra6", _IRREGULARITIES, "irregularity source"),
-         "algorithm": ("jacobi", ("jacobi", "gauss-seidel"), "master algorithm"),
          "output_interval": (0.1, "positive", "recording interval of the (discarded) run CSV [s]")},
         "model-2-set-2", ("max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad"),
         joint_b=False, per_case_cost="large"),
@@ -450,6 +455,11 @@ def _check_value(name, value, ctx, problems, where, base_dir):
             else:
                 problems.append(f"{where}: unknown controller {value!r}{_hint(value, CONTROLLER_FMUS)}; use one of "
                                 f"{', '.join(CONTROLLER_FMUS)} or a path to an .fmu")
+        return value
+    if name in ("algorithm", "input_hold"):
+        allowed = ("jacobi", "gauss-seidel") if name == "algorithm" else ("first-order", "zero-order")
+        if value not in allowed:
+            problems.append(f"{where}: {name} must be one of {', '.join(allowed)}, got {value!r}")
         return value
     if name == "seed":
         if isinstance(value, float) and value.is_integer():
@@ -966,8 +976,9 @@ def _run_cosim(spec, inputs, opts, bundle):
     system = default_scenario(fmu_dir, speed=float(inp["speed_kmh"]) / 3.6, conicity=float(inp["conicity"]),
                               seed=int(inp["seed"]), controller=ctrl, preset=preset, overrides=overrides,
                               stop_time=opts["stop_time"], start_distance=opts["start_distance"],
-                              step_size=opts["step_size"], route=opts["route"],
-                              irregularities=opts["irregularities"], algorithm=opts["algorithm"])
+                              step_size=float(inp["step_size"]), route=opts["route"],
+                              irregularities=opts["irregularities"], algorithm=inp["algorithm"],
+                              input_hold=inp["input_hold"])
     out_dir = Path(tempfile.mkdtemp(prefix="bogie_sweep_case_"))
     error = None
     try:
@@ -984,7 +995,8 @@ def _run_cosim(spec, inputs, opts, bundle):
            "max_abs_lateral_displacement_mm": summary.get("max_abs_lateral_displacement_mm"),
            "max_abs_attack_angle_mrad": summary.get("max_abs_attack_angle_mrad"),
            "mode_changes": len(changes), "joint_b_changes": len(summary.get("joint_b_changes", [])),
-           "first_mode_change_s": min((c["time_s"] for c in changes), default=None)}
+           "first_mode_change_s": min((c["time_s"] for c in changes), default=None),
+           "real_time_factor": summary.get("real_time_factor")}
     if error:
         out["error"] = error
     return out
@@ -1617,6 +1629,10 @@ def plot_study(study: Study, rows: list, out_dir) -> list:
     """
     import numpy as np
 
+    if study.analysis == "cosim" and any(a.name == "step_size" and len(a.values) > 1 for a in study.axes):
+        from bogie.studies.convergence import plot_step_convergence
+
+        return plot_step_convergence(study, rows, out_dir)
     numeric = [a for a in study.axes if a.numeric and a.name not in _REPLICATE and len(a.values) > 1]
     replicate = [a for a in study.axes if a.name in _REPLICATE and len(a.values) > 1]
     others = [a for a in study.axes if a not in numeric and a not in replicate and len(a.values) > 1]
