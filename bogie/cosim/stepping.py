@@ -200,7 +200,7 @@ class Monitor:
                      if (type_, c, v) in plan.positions]
             if items:
                 buf = plan.buffers[type_]
-                self._discrete.append([buf, bytes(buf), plan.views[type_], sorted(items)])
+                self._discrete.append([buf, None, plan.views[type_], sorted(items)])  # None: no sample yet
         self.changes = []
 
     def update(self, t):
@@ -210,7 +210,10 @@ class Monitor:
         for entry in self._discrete:
             now = bytes(entry[0])
             if now != entry[1]:
-                self._record_changes(entry, now, t)
+                if entry[1] is None:  # the first sample (t0): the reference of the changes
+                    entry[1] = now
+                else:
+                    self._record_changes(entry, now, t)
 
     def _record_changes(self, entry, now, t):
         buf, before, view, items = entry
