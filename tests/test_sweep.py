@@ -316,7 +316,11 @@ def test_cosim_sweep_local_pool_and_dask_with_shipped_fmus(fmu_dir, dask_cluster
     # on Dask the FMUs go to the workers as bytes: the task spec names no FMU folder
     res = run_study(study, tmp_path / "dask", executor="dask", dask_address=dask_cluster.scheduler_address,
                     progress=False, plots=False, fmu_dir=fmu_dir)
-    assert res.csv_path.read_bytes() == local.csv_path.read_bytes()
+    # the same table but for the measured real-time factor (wall-clock timing)
+    timing = ("real_time_factor",)
+    assert ([{k: v for k, v in r.items() if k not in timing} for r in read_results(res.csv_path, study)]
+            == [{k: v for k, v in r.items() if k not in timing} for r in rows])
+    assert all(r["real_time_factor"] > 0 for r in rows)
 
 
 def test_worker_crash_costs_only_the_crashing_case(tmp_path, monkeypatch):
