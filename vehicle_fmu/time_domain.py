@@ -132,6 +132,7 @@ INPUT_VECTOR_SLICES = {"curvature_w": slice(0, 4), "cant_deficiency": slice(4, 5
                        "frame_lateral_rate": slice(23, 29), "alignment": slice(29, 33), "crosslevel": slice(33, 37)}
 N_INPUTS = 37
 _ALIGNMENT = INPUT_VECTOR_SLICES["alignment"]
+_CURVATURE = INPUT_VECTOR_SLICES["curvature_w"]
 _FRAME_YAW_TL = INPUT_VECTOR_SLICES["frame_yaw"].start + 4  # bodies w1..w4, TL, TR
 
 
@@ -243,7 +244,11 @@ class VehicleSimulator:
             "secondary_lateral_TL", "secondary_lateral_TR")])
         p = params
         self._points = np.array([p.l_end, p.l0, 0.0, -p.l0, -p.l_end])
+        self._stroke_q = self._stroke_rows[:, :N_DOF].copy()  # strokes = rows @ [q + qbar, theta]
+        self._stroke_theta = self._stroke_rows[:, N_DOF:].copy()
         self._cache = {}
+        self._last_h = self._last_states = self._last_cfg = None  # the configuration of the last step
+        self._out_matrices = None  # see _output_matrix
         # constant force patterns (forces are linear in the inputs)
         self._creep_unit = np.stack([curvature_creep_force(p, np.eye(4)[i]) for i in range(4)], axis=1)  # (17, 4)
         self._cant_unit = cant_deficiency_force(p, 1.0)
@@ -257,6 +262,7 @@ class VehicleSimulator:
                                 (S_rate, sl["frame_yaw_rate"], sl["frame_lateral_rate"])):
             S[self._psi_idx, np.arange(yaw.start, yaw.stop)] = 1.0
             S[self._y_idx, np.arange(lateral.start, lateral.stop)] = 1.0
+        self._stroke_u = self._stroke_q @ self._S_frame  # qbar = S_frame u
         self._G_u_fixed = -m.C @ S_rate
         self._G_u_fixed[:, sl["curvature_w"]] += self._creep_unit
         self._G_u_fixed[:, sl["cant_deficiency"]] += self._cant_unit[:, None]
@@ -285,9 +291,13 @@ class VehicleSimulator:
         The key is h to 1e-12 s: hosts step with t_next - t, which differs from the nominal step in its last
         bits (the matrices of the first such h serve them all).
         """
+        states = self.lever_state.tobytes()
+        if cache and h == self._last_h and states == self._last_states:  # the common case: as last step
+            return self._last_cfg
         key = ((self.lever_state == LOCKED).tobytes(), round(h * 1e12))
         cfg = self._cache.get(key) if cache else None
         if cfg is not None:
+            self._last_h, self._last_states, self._last_cfg = h, states, cfg
             return cfg
         free = np.array([s != LOCKED for s in self.lever_state], dtype=bool)
         locked = ~free
@@ -328,7 +338,9 @@ class VehicleSimulator:
             # pin force of the locked levers: T = (E_lq (q + qbar) + E_ll theta_lock) / d
             pin_x = Eqt[:, locked].T / d
             cfg.update(pin_x=pin_x, pin_u=pin_x @ self._S_frame, pin_l=Ett[np.ix_(locked, locked)] / d)
-        self._cache[key] = cfg
+        if cache:
+            self._cache[key] = cfg
+            self._last_h, self._last_states, self._last_cfg = h, states, cfg
         return cfg
 
     # ------------------------------------------------------------------ stepping
@@ -512,7 +524,9 @@ class VehicleSimulator:
                 Q += cfg["force_FB"] @ (self.params.d * restoring)
             if theta_lock is not None:
                 Q -= cfg["E_ql"] @ theta_lock
-            self._xdot = cfg["A"] @ self.x + cfg["B"] @ Q
+            xdot = cfg["A"] @ self.x
+            xdot[N_DOF:] += self._Minv * Q  # B Q, B = [0; M^-1]
+            self._xdot = xdot
             self._rate_inputs = None
         return self._xdot
 
@@ -553,42 +567,64 @@ class VehicleSimulator:
 
     def output_vector(self) -> np.ndarray:
         """Every output in :attr:`OUTPUT_NAMES` order (joint-B states as floats)."""
-        p = self.params
-        inp = self.inputs
-        n = N_DOF
-        q, qd, qdd = self.x[:n], self.x[n:], self.xdot[n:]
-        y_rel = q[0:8:2] - inp.alignment  # from the actual track centre: what creepage and flanges see
-        psi = q[1:8:2]
-        xi_x = self.conicity * y_rel / p.r0 + p.a0 * inp.curvature_w + p.a0 * qd[1:8:2] / self.speed
-        xi_y = qd[0:8:2] / self.speed - psi
-        slot_angle = np.zeros(4)
-        slot_state = np.zeros(4)
-        slot_force = np.zeros(4)
-        pin_in = np.zeros(4)
-        pin_out = np.zeros(4)
+        return np.array(self.output_values(), dtype=float)
+
+    def _output_matrix(self):
+        """The outputs linear in z = [x, u, theta]: (46, 34 + 37 + n_levers) rows of q, y_rel, psi, xi_x, xi_y,
+        strokes and the relative yaws (built once; the accelerations come from the state rates)."""
+        p, n = self.params, N_DOF
+        nz = 2 * n + N_INPUTS + self.n_levers
+        ux, ut = 2 * n, 2 * n + N_INPUTS  # where u and theta start in z
+        C = np.zeros((46, nz))
+        C[0:17, 0:n] = np.eye(n)                                          # q
+        for i in range(4):
+            C[17 + i, 2 * i] = 1.0                                        # y_rel = y_w - alignment
+            C[17 + i, ux + _ALIGNMENT.start + i] = -1.0
+            C[21 + i, 2 * i + 1] = 1.0                                    # psi
+            C[25 + i] = (self.conicity / p.r0) * C[17 + i]                # xi_x
+            C[25 + i, ux + _CURVATURE.start + i] += p.a0
+            C[25 + i, n + 2 * i + 1] += p.a0 / self.speed
+            C[29 + i, n + 2 * i] = 1.0 / self.speed                       # xi_y = y_w' / v - psi
+            C[29 + i, 2 * i + 1] = -1.0
+        C[33:39, 0:n] = self._stroke_q                                    # strokes
+        C[33:39, ux:ut] = self._stroke_u
+        C[33:39, ut:] = self._stroke_theta
+        for row, (bogie, yaw) in enumerate(((9, _FRAME_YAW_TL), (12, _FRAME_YAW_TL + 1))):  # relative yaws
+            C[39 + row, bogie], C[39 + row, ux + yaw], C[39 + row, 15] = 1.0, 1.0, -1.0
+        acc = np.zeros((5, n))
+        acc[:, 14], acc[:, 15], acc[:, 16] = 1.0, self._points, -p.h0
+        return C[:41], acc
+
+    def output_values(self) -> list:
+        """Every output in :attr:`OUTPUT_NAMES` order as a list (joint-B states as ints)."""
+        if self._out_matrices is None:
+            self._out_matrices = self._output_matrix()
+        C, C_acc = self._out_matrices
+        w = C @ np.concatenate((self.x, self._u, self.theta))
+        acc = C_acc @ self.xdot[N_DOF:]
+        y_rel, xi_x, xi_y = w[17:21], w[25:29], w[29:33]
+        slot_angle, slot_state, slot_force = [0.0] * 4, [FREE] * 4, [0.0] * 4
+        pin_in, pin_out = [0.0] * 4, [0.0] * 4
+        theta, states, restoring = self.theta.tolist(), self.lever_state.tolist(), self.restoring.tolist()
+        pin = self.pin_T.tolist() if LOCKED in states else None
+        c_in, c_out = self._pin_c
         for slot, lever in enumerate(self.slots):
             if lever is None:  # unused slot (Model II L2/L4): zeros, as the contract says
                 continue
-            state = int(self.lever_state[lever])
-            slot_angle[slot] = self.theta[lever]
+            state = states[lever]
+            slot_angle[slot] = theta[lever]
             slot_state[slot] = state
             if state == LOCKED:
-                slot_force[slot] = self.pin_T[lever]
-                pin_in[slot], pin_out[slot] = self._pin_c[0] * abs(self.pin_T[lever]), self._pin_c[1] * abs(self.pin_T[lever])
+                slot_force[slot] = pin[lever]
+                pin_in[slot], pin_out[slot] = c_in * abs(pin[lever]), c_out * abs(pin[lever])
             else:
-                slot_force[slot] = self.restoring[lever]
-        acc = qdd[14] + self._points * qdd[15] - p.h0 * qdd[16]
-        strokes = self._stroke_rows @ np.concatenate([q + self._S_frame @ self._u, self.theta])
-        rel = np.array([q[9] + inp.frame_yaw[4] - q[15], q[12] + inp.frame_yaw[5] - q[15]])
-        return np.concatenate([q, y_rel, psi, np.hypot(xi_x, xi_y), p.flange_clearance - np.abs(y_rel), slot_angle,
-                               slot_state, slot_force, pin_in, pin_out, acc, strokes, rel])
+                slot_force[slot] = restoring[lever]
+        return (w[:25].tolist() + np.hypot(xi_x, xi_y).tolist() + (self.params.flange_clearance - np.abs(y_rel)).tolist()
+                + slot_angle + slot_state + slot_force + pin_in + pin_out + acc.tolist() + w[33:41].tolist())
 
     def outputs(self) -> dict:
         """Everything the vehicle FMU reports, by contract variable name."""
-        out = dict(zip(self.OUTPUT_NAMES, self.output_vector().tolist()))
-        for name in self._INTEGER_OUTPUTS:
-            out[name] = int(out[name])
-        return out
+        return dict(zip(self.OUTPUT_NAMES, self.output_values()))
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> dict:
