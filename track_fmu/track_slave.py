@@ -178,8 +178,12 @@ class BogieTrack(Fmi2Slave):
             step_size = cache["h"]
         k = round((current_time - self._start_time) / step_size) + 1
         if cache is None or cache["h"] != step_size or not (cache["k0"] <= k < cache["k0"] + cache["n"]):
-            batch = self._model.outputs_on_grid(self._start_time, step_size, k, self._BATCH)
-            cache = self._cache = {"h": step_size, "k0": k, "n": self._BATCH, "names": list(batch),
+            n = self._BATCH
+            if self._stop_time is not None:  # no further than the stop time (the tables end there)
+                k_stop = math.ceil((self._stop_time - self._start_time) / step_size - 1e-9)
+                n = max(1, min(n, k_stop - k + 1))
+            batch = self._model.outputs_on_grid(self._start_time, step_size, k, n)
+            cache = self._cache = {"h": step_size, "k0": k, "n": n, "names": list(batch),
                                    "rows": np.column_stack(list(batch.values()))}
         self._store.values.update(zip(cache["names"], cache["rows"][k - cache["k0"]].tolist()))
         self._time = self._start_time + k * step_size
