@@ -125,8 +125,10 @@ def test_exchange_layout_makes_the_fewest_get_calls():
     def entries(src, dst, n):
         return [(src, f"{src}{i}", dst, f"{dst}{i}") for i in range(n)]
 
-    blocks = [("vehicle", {"track": entries("track", "vehicle", 74), "controller": entries("controller", "vehicle", 4)}),
-              ("controller", {"track": entries("track", "controller", 1), "vehicle": entries("vehicle", "controller", 6)}),
+    blocks = [("vehicle", {"track": entries("track", "vehicle", 74),
+                           "controller": entries("controller", "vehicle", 4)}),
+              ("controller", {"track": entries("track", "controller", 1),
+                              "vehicle": entries("vehicle", "controller", 6)}),
               (_MONITOR, {"vehicle": [("vehicle", f"m{i}", _MONITOR, None) for i in range(8)]})]
     layout = _layout(blocks)
     assert len(layout) == 74 + 4 + 1 + 6 + 8

@@ -619,7 +619,8 @@ class VehicleSimulator:
                 pin_in[slot], pin_out[slot] = c_in * abs(pin[lever]), c_out * abs(pin[lever])
             else:
                 slot_force[slot] = restoring[lever]
-        return (w[:25].tolist() + np.hypot(xi_x, xi_y).tolist() + (self.params.flange_clearance - np.abs(y_rel)).tolist()
+        flange_margin = self.params.flange_clearance - np.abs(y_rel)
+        return (w[:25].tolist() + np.hypot(xi_x, xi_y).tolist() + flange_margin.tolist()
                 + slot_angle + slot_state + slot_force + pin_in + pin_out + acc.tolist() + w[33:41].tolist())
 
     def outputs(self) -> dict:

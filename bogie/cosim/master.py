@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bogie_core.contracts import INTERFACES
 from bogie.cosim.stepping import Recorder, SteppingLoop
+from bogie_core.contracts import INTERFACES
 from bogie_core.errors import CoSimulationError, SystemDescriptionError
 from bogie_core.names import SLOPE_PREFIX
 
@@ -421,7 +421,8 @@ class Master:
         else:
             for inst in self.instances.values():  # the first-order-hold slopes are not results
                 for v in inst.md.modelVariables:
-                    if v.causality == "output" and v.type in ("Real", "Integer") and not v.name.startswith(SLOPE_PREFIX):
+                    if (v.causality == "output" and v.type in ("Real", "Integer")
+                            and not v.name.startswith(SLOPE_PREFIX)):
                         columns.append((inst.name, v.name, v.type))
         blocks = {}
         for comp, var, t in columns:

@@ -45,7 +45,8 @@ CONTROLLER_FMUS = {
 def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irregularities="fra6", seed=1,
                     speed=DEFAULT_SPEED, conicity=0.2, preset="model-2-set-2", overrides="", controller="curve-detection",
                     start_distance=20.0, stop_time=None, step_size=DEFAULT_STEP_SIZE, algorithm="jacobi",
-                    input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None, controller_extra=None):
+                    input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None,
+                    controller_extra=None):
     """A track + vehicle + controller system with the contract's standard connections.
 
     Parameters
