@@ -33,7 +33,6 @@ import numpy as np
 from bogie_core.errors import CoSimulationError
 
 TYPES = ("Real", "Integer", "Boolean")
-_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _FMI_FATAL = 4
 _FMI_WARNING = 1
 _MONITOR = object()  # the pseudo-consumer of monitored outputs that no FMU consumes
@@ -70,10 +69,6 @@ def _layout(blocks, max_candidates=20000):
     ``blocks`` is a list of (consumer, {producer: [entries]}); returns the flat list of entries
     (producer, producer_variable, consumer, consumer_variable). Small systems are searched exhaustively.
     """
-    choices = []
-    for consumer, by_src in blocks:
-        choices.append([(consumer, order) for order in itertools.permutations(by_src)])
-    n_candidates = math.factorial(len(blocks)) * math.prod(len(c) for c in choices)
     sources = [dict(by_src) for _, by_src in blocks]
 
     def flat(selection):
@@ -83,9 +78,10 @@ def _layout(blocks, max_candidates=20000):
                 out.extend(by_src[src])
         return out
 
-    natural = list(zip([c[0] for c in choices], sources))
-    if n_candidates > max_candidates:
-        return flat(natural)
+    n_candidates = math.factorial(len(blocks)) * math.prod(math.factorial(len(b)) for _, b in blocks)
+    if n_candidates > max_candidates:  # a large system: consumers and producers in the given order
+        return flat([((consumer, tuple(by_src)), by_src) for consumer, by_src in blocks])
+    choices = [[(consumer, order) for order in itertools.permutations(by_src)] for consumer, by_src in blocks]
     best, best_runs = None, None
     for perm in itertools.permutations(range(len(blocks))):
         for orders in itertools.product(*[choices[i] for i in perm]):
@@ -179,7 +175,6 @@ class Monitor:
     """Peaks of the monitored Real outputs and changes of the monitored Integer/Boolean ones, from the buffers."""
 
     def __init__(self, plan, monitored):
-        self.names = {}
         real = [(plan.positions[("Real", c, v)], f"{c}.{v}") for c, v in monitored
                 if ("Real", c, v) in plan.positions]
         real.sort()
