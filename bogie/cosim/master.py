@@ -12,9 +12,10 @@ imports the physics.
   the same inputs) or Gauss-Seidel (in the system's order, each FMU sees the
   outputs its predecessors have just produced).
 - Only connected signals (and a few monitored ones for the summary) cross the
-  FMI boundary every step, through preallocated ctypes arrays; everything else
-  is recorded at the output interval, streamed to CSV as the run goes, so a
-  failed run keeps what it computed.
+  FMI boundary every step, through shared ctypes buffers (the step loop is
+  :mod:`bogie.cosim.stepping`); everything else is recorded at the output
+  interval, streamed to CSV as the run goes, so a failed run keeps what it
+  computed.
 - Every failure names the component, the time and the FMU's own message, and
   every instance is terminated and freed on the way out (an instance that hit
   fmi2Fatal is left alone: pythonfmu has already torn it down).
