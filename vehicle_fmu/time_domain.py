@@ -15,14 +15,21 @@ The massless levers' angles theta are algebraic. Per lever, joint B is
   in): theta is then held at its value; the pin carries T = (E_tq (q + qbar) +
   E_tt theta) / d, and the pin forces of Eq. (7-1) follow from |T|.
 
-Each communication step holds the inputs (zero-order hold) and advances the
-state with the exact discretisation exp(A h) of the linear system of the current
-joint-B configuration (cached per configuration and step size): the creep
-damping 2 f22 / v is far too stiff for explicit small steps at low speed.
-Step sizes within :data:`STEP_SIZE_TOLERANCE` (relative) of one already used
-share its matrices: hosts step with h = t_next - t, whose last bits jitter, and
-a cache keyed on the exact h would rebuild exp(A h) on almost every step (the
-relative error of reusing them is of the order of the jitter, ~1e-12).
+Each communication step takes the track inputs as linear within the step
+(first-order hold: the values at its start and their slopes over it; zero slopes
+hold them, zero-order hold) and the controller's restoring forces as held, and
+advances the state with the exact discretisation of the linear system of the
+current joint-B configuration (Phi = exp(A h) and the FOH input matrices of
+:func:`vehicle_fmu.state_space.discretise_foh`, cached per configuration and
+step size): the creep damping 2 f22 / v is far too stiff for explicit small
+steps at low speed. Step sizes within :data:`STEP_SIZE_TOLERANCE` (relative) of
+one already used share its matrices: hosts step with h = t_next - t, whose last
+bits jitter, and a cache keyed on the exact h would rebuild the matrices on
+almost every step (the relative error of reusing them is of the order of the
+jitter, ~1e-12). A restoring lever that reaches the lock tolerance inside a
+step locks there: the step is split at the crossing (found on the lever's joint-B
+displacement, linear within the step) and the rest of it runs in the locked
+configuration, so the lock time does not depend on the communication step.
 """
 from __future__ import annotations
 
@@ -30,7 +37,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 #: relative difference below which two step sizes share their discretisation
 STEP_SIZE_TOLERANCE = 1e-9
@@ -38,6 +44,7 @@ STEP_SIZE_TOLERANCE = 1e-9
 from bogie_core.errors import InstabilityError, ParameterError
 
 from .assembly import build_vehicle, irregularity_input_matrix
+from .state_space import discretise_foh
 from .forcing import cant_deficiency_force, curvature_creep_force
 from .topology import DOF_NAMES, N_DOF
 
@@ -132,6 +139,7 @@ INPUT_VECTOR_SLICES = {"curvature_w": slice(0, 4), "cant_deficiency": slice(4, 5
                        "frame_lateral_rate": slice(23, 29), "alignment": slice(29, 33), "crosslevel": slice(33, 37)}
 N_INPUTS = 37
 _ALIGNMENT = INPUT_VECTOR_SLICES["alignment"]
+_CURVATURE = INPUT_VECTOR_SLICES["curvature_w"]
 _FRAME_YAW_TL = INPUT_VECTOR_SLICES["frame_yaw"].start + 4  # bodies w1..w4, TL, TR
 
 
@@ -243,8 +251,12 @@ class VehicleSimulator:
             "secondary_lateral_TL", "secondary_lateral_TR")])
         p = params
         self._points = np.array([p.l_end, p.l0, 0.0, -p.l0, -p.l_end])
+        self._stroke_q = self._stroke_rows[:, :N_DOF].copy()  # strokes = rows @ [q + qbar, theta]
+        self._stroke_theta = self._stroke_rows[:, N_DOF:].copy()
         self._cache = {}
         self._step_sizes = []  # distinct step sizes seen (each within STEP_SIZE_TOLERANCE of only itself)
+        self._last_h = self._last_states = self._last_cfg = None  # the configuration of the last step
+        self._out_matrices = None  # see _output_matrix
         # constant force patterns (forces are linear in the inputs)
         self._creep_unit = np.stack([curvature_creep_force(p, np.eye(4)[i]) for i in range(4)], axis=1)  # (17, 4)
         self._cant_unit = cant_deficiency_force(p, 1.0)
@@ -258,6 +270,7 @@ class VehicleSimulator:
                                 (S_rate, sl["frame_yaw_rate"], sl["frame_lateral_rate"])):
             S[self._psi_idx, np.arange(yaw.start, yaw.stop)] = 1.0
             S[self._y_idx, np.arange(lateral.start, lateral.stop)] = 1.0
+        self._stroke_u = self._stroke_q @ self._S_frame  # qbar = S_frame u
         self._G_u_fixed = -m.C @ S_rate
         self._G_u_fixed[:, sl["curvature_w"]] += self._creep_unit
         self._G_u_fixed[:, sl["cant_deficiency"]] += self._cant_unit[:, None]
@@ -271,8 +284,11 @@ class VehicleSimulator:
         self.theta_lock = np.zeros(self.n_levers)
         self.theta = np.zeros(self.n_levers)
         self.restoring = np.zeros(self.n_levers)
-        self.pin_T = np.zeros(self.n_levers)
+        self._pin_T = np.zeros(self.n_levers)
+        self._pin_inputs = None  # what the locked levers' pin forces are computed from, when an output asks
         self.inputs = TrackInputs.straight()
+        self._du = None  # slopes of the track inputs over the coming step (None: held)
+        self._last_commands = None
         self._xdot = np.zeros(2 * N_DOF)
         self._rate_inputs = None
 
@@ -285,12 +301,25 @@ class VehicleSimulator:
         self._step_sizes.append(h)
         return h
 
-    def _configuration(self, h):
-        h = self._canonical_step(float(h))
-        key = ((self.lever_state == LOCKED).tobytes(), h)
-        cfg = self._cache.get(key)
-        if cfg is not None:
-            return cfg
+    def _configuration(self, h, cache=True):
+        """Matrices of the current joint-B configuration for a step of h [s]; cached when ``cache``.
+
+        The configuration of the last step is checked first (the common case); step sizes within
+        :data:`STEP_SIZE_TOLERANCE` of one already used share its matrices (:meth:`_canonical_step`).
+        ``cache=False`` (the parts of a step split where a lever locks) builds them for this h only.
+        """
+        h = float(h)
+        states = self.lever_state.tobytes()
+        if cache and states == self._last_states and abs(h - self._last_h) <= STEP_SIZE_TOLERANCE * self._last_h:
+            return self._last_cfg
+        key = None
+        if cache:
+            h = self._canonical_step(h)
+            key = ((self.lever_state == LOCKED).tobytes(), h)
+            cfg = self._cache.get(key)
+            if cfg is not None:
+                self._last_h, self._last_states, self._last_cfg = h, states, cfg
+                return cfg
         free = np.array([s != LOCKED for s in self.lever_state], dtype=bool)
         locked = ~free
         any_free, any_locked = bool(free.any()), bool(locked.any())
@@ -312,19 +341,17 @@ class VehicleSimulator:
         A[n:, n:] = -self._Minv[:, None] * self._D
         B = np.zeros((2 * n, n))
         B[n:, :] = np.diag(self._Minv)
-        aug = np.zeros((3 * n, 3 * n))
-        aug[:2 * n, :2 * n] = A * h
-        aug[:2 * n, 2 * n:] = B * h
-        ex = scipy.linalg.expm(aug)
-        Phi, Gamma = ex[:2 * n, :2 * n], ex[:2 * n, 2 * n:]
+        Phi, Gamma, Gamma1 = discretise_foh(A, B, h)
         # the force is linear in the (37,) input vector u: Q = G_u u + force_FB d F_B - E_ql theta_lock,
-        # so one step is x <- Phi x + (Gamma G_u) u + ... (the matrices per configuration, built once)
+        # so one step is x <- Phi x + (Gamma G_u) u + (Gamma1 G_u) (u_end - u) + ... (first-order hold of the
+        # track inputs, the restoring force and locked angles held; the matrices per configuration, built once)
         G_u = self._G_u_fixed - E_eff @ self._S_frame
         E_ql = Eqt[:, locked].copy()
         cfg = {"free": free, "any_free": any_free, "any_locked": any_locked,
                "free_idx": np.flatnonzero(free), "locked_idx": np.flatnonzero(locked),
                "E_eff": E_eff, "force_FB": force_FB, "E_ql": E_ql, "A": A, "B": B, "G_u": G_u,
-               "Phi": Phi, "Gamma_u": Gamma @ G_u, "Gamma_FB": Gamma @ force_FB * d, "Gamma_L": -Gamma @ E_ql}
+               "Phi": Phi, "Gamma_u": Gamma @ G_u, "Gamma_du": Gamma1 @ G_u, "Gamma_FB": Gamma @ force_FB * d,
+               "Gamma_L": -Gamma @ E_ql}
         if any_free:
             # lever balance of the free levers: theta_f = gain (q + qbar) + Ef^-1 d F_B, qbar = S_frame u
             cfg.update(theta_x=gain, theta_u=gain @ self._S_frame, theta_r=Ef_inv * d)
@@ -332,7 +359,9 @@ class VehicleSimulator:
             # pin force of the locked levers: T = (E_lq (q + qbar) + E_ll theta_lock) / d
             pin_x = Eqt[:, locked].T / d
             cfg.update(pin_x=pin_x, pin_u=pin_x @ self._S_frame, pin_l=Ett[np.ix_(locked, locked)] / d)
-        self._cache[key] = cfg
+        if cache:
+            self._cache[key] = cfg
+            self._last_h, self._last_states, self._last_cfg = h, states, cfg
         return cfg
 
     # ------------------------------------------------------------------ stepping
@@ -353,14 +382,24 @@ class VehicleSimulator:
         self.set_input_vector(inputs.vector(), commands, restoring_forces)
         self._inputs = inputs
 
-    def set_input_vector(self, u: np.ndarray, commands, restoring_forces):
-        """:meth:`set_inputs` with the track inputs as one (37,) vector (:data:`INPUT_VECTOR_SLICES`)."""
+    def set_input_vector(self, u: np.ndarray, commands, restoring_forces, slopes=None):
+        """:meth:`set_inputs` with the track inputs as one (37,) vector (:data:`INPUT_VECTOR_SLICES`).
+
+        ``slopes`` (37,) are the inputs' rates over the coming step [unit/s] (first-order hold: the inputs
+        reach u + h slopes at its end); None or zeros hold them (zero-order hold).
+        """
         self._u = u
+        self._du = slopes  # None: held
         self._inputs = None  # TrackInputs views, made when asked for
         slot_of = self._slot_of_lever
-        self.commands = np.array([commands[s] for s in slot_of], dtype=int)
+        lever_commands = [commands[s] for s in slot_of]
         self.restoring = np.array([restoring_forces[s] for s in slot_of], dtype=float)
-        self._apply_commands()
+        # the same commands again change no lever state (a freed lever stays free, a commanded one is
+        # restoring or locked): applied when they change, or when the states were restored
+        if lever_commands != self._last_commands:
+            self.commands = np.array(lever_commands, dtype=int)
+            self._last_commands = lever_commands
+            self._apply_commands()
 
     def _apply_commands(self):
         for i in range(self.n_levers):
@@ -370,10 +409,33 @@ class VehicleSimulator:
                 self.lever_state[i] = RESTORING
 
     def step(self, h: float):
-        """Advance one communication step of ``h`` seconds with the inputs held."""
-        cfg = self._configuration(h)
-        u = self._u
-        x = cfg["Phi"] @ self.x + cfg["Gamma_u"] @ u
+        """Advance one communication step of ``h`` seconds.
+
+        The track inputs go linearly from u to u + h slopes (first-order hold; zero slopes hold them), the
+        restoring forces and the locked angles are held. A restoring lever whose joint-B displacement d theta
+        enters the lock tolerance inside the step locks at that instant (the step is split there); afterwards
+        the inputs are those at the end of the step.
+        """
+        u, du = self._u, self._du
+        if RESTORING in self.lever_state.tolist():
+            x, u_end, cfg, restoring, theta_lock = self._step_with_locking(h, u, du)
+        else:
+            x, u_end, cfg, restoring, theta_lock = self._advance(self._configuration(h), self.x, u, du, h)
+        self.x = x
+        self._u, self._inputs = u_end, None
+        self._rate_inputs = (cfg, u_end, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
+        self._update_levers(cfg, u_end, restoring, theta_lock)
+        limit = self.divergence_limit
+        if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
+            raise InstabilityError(self._instability_message(cfg))
+
+    def _advance(self, cfg, x, u, du, h):
+        """x after h [s] from x with the inputs u + s du (0 <= s <= h), in configuration ``cfg``."""
+        x = cfg["Phi"] @ x + cfg["Gamma_u"] @ u
+        u_end = u
+        if du is not None:
+            x += cfg["Gamma_du"] @ (h * du)
+            u_end = u + h * du
         restoring = theta_lock = None
         if cfg["any_free"]:
             restoring = self.restoring[cfg["free_idx"]]
@@ -381,16 +443,54 @@ class VehicleSimulator:
         if cfg["any_locked"]:
             theta_lock = self.theta_lock[cfg["locked_idx"]]
             x += cfg["Gamma_L"] @ theta_lock
-        self.x = x
-        self._rate_inputs = (cfg, u, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
-        self._update_levers(cfg, u, restoring, theta_lock)
-        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:  # also catches NaN
-            raise InstabilityError(self._instability_message(cfg))
-        # locking changes the configuration: take effect from the next step
-        for i in range(self.n_levers):
-            if self.lever_state[i] == RESTORING and abs(self.params.d * self.theta[i]) <= self.lock_tolerance:
-                self.lever_state[i] = LOCKED
-                self.theta_lock[i] = self.theta[i]
+        return x, u_end, cfg, restoring, theta_lock
+
+    def _free_lever_angles(self, cfg, x, u):
+        """Angles [rad] of the free (and restoring) levers at state x and inputs u, in cfg["free_idx"] order."""
+        return (cfg["theta_x"] @ x[:N_DOF] + cfg["theta_u"] @ u
+                + cfg["theta_r"] @ self.restoring[cfg["free_idx"]])
+
+    def _step_with_locking(self, h, u, du):
+        """:meth:`step` when a lever is restoring: split the step where a lever enters the lock tolerance."""
+        d, tol = self.params.d, self.lock_tolerance
+        x, t_done, full = self.x, 0.0, True
+        while True:
+            cfg = self._configuration(h - t_done, cache=full)
+            free = cfg["free_idx"]
+            theta_a = self._free_lever_angles(cfg, x, u) if cfg["any_free"] else None
+            x_b, u_b, cfg, restoring, theta_lock = self._advance(cfg, x, u, du, h - t_done)
+            events = []  # (fraction of the rest of the step, lever)
+            if cfg["any_free"]:
+                theta_b = self._free_lever_angles(cfg, x_b, u_b)
+                for j, lever in enumerate(free):
+                    if self.lever_state[lever] != RESTORING:
+                        continue
+                    a, b = abs(d * theta_a[j]), abs(d * theta_b[j])
+                    if a <= tol:
+                        events.append((0.0, lever, theta_a[j]))
+                    elif b <= tol or theta_a[j] * theta_b[j] < 0:  # entered the band, or passed through it
+                        span = a - b if theta_a[j] * theta_b[j] >= 0 else a + b
+                        events.append(((a - tol) / span, lever, None))
+            if not events:
+                return x_b, u_b, cfg, restoring, theta_lock
+            fraction, lever, theta_now = min(events)
+            s = fraction * (h - t_done)
+            if s > 1e-12 * h:  # advance to the crossing, then lock there
+                cfg_s = self._configuration(s, cache=False)
+                x, u, cfg_s, _, _ = self._advance(cfg_s, x, u, du, s)
+                theta_now = self._free_lever_angles(cfg_s, x, u)[list(cfg_s["free_idx"]).index(lever)]
+                t_done += s
+                full = False
+            self.lever_state[lever] = LOCKED
+            self.theta_lock[lever] = theta_now
+            if t_done >= h * (1 - 1e-12):
+                cfg = self._configuration(h, cache=True)  # the locked configuration at the end of the step
+                return x, u, cfg, *self._held(cfg)
+
+    def _held(self, cfg):
+        restoring = self.restoring[cfg["free_idx"]] if cfg["any_free"] else None
+        theta_lock = self.theta_lock[cfg["locked_idx"]] if cfg["any_locked"] else None
+        return restoring, theta_lock
 
     def _update_levers(self, cfg, u, restoring, theta_lock):
         """Lever angles [rad] and pin forces [N] at the new state: the free levers' balance
@@ -400,11 +500,27 @@ class VehicleSimulator:
         if restoring is not None:
             free = cfg["free_idx"]
             self.theta[free] = cfg["theta_x"] @ q + cfg["theta_u"] @ u + cfg["theta_r"] @ restoring
-            self.pin_T[free] = 0.0
+            self._pin_T[free] = 0.0
         if theta_lock is not None:
             locked = cfg["locked_idx"]
             self.theta[locked] = theta_lock
-            self.pin_T[locked] = cfg["pin_x"] @ q + cfg["pin_u"] @ u + cfg["pin_l"] @ theta_lock
+            self._pin_inputs = (cfg, q, u, theta_lock)  # pin forces: outputs only, computed when asked for
+        else:
+            self._pin_inputs = None
+
+    @property
+    def pin_T(self) -> np.ndarray:
+        """Force of each lever on its pin [N] (zero when not locked), at the end of the last step."""
+        if self._pin_inputs is not None:
+            cfg, q, u, theta_lock = self._pin_inputs
+            self._pin_T[cfg["locked_idx"]] = cfg["pin_x"] @ q + cfg["pin_u"] @ u + cfg["pin_l"] @ theta_lock
+            self._pin_inputs = None
+        return self._pin_T
+
+    @pin_T.setter
+    def pin_T(self, value):
+        self._pin_T = np.asarray(value, dtype=float)
+        self._pin_inputs = None
 
     def _instability_message(self, cfg):
         w, V = np.linalg.eig(cfg["A"])
@@ -429,7 +545,9 @@ class VehicleSimulator:
                 Q += cfg["force_FB"] @ (self.params.d * restoring)
             if theta_lock is not None:
                 Q -= cfg["E_ql"] @ theta_lock
-            self._xdot = cfg["A"] @ self.x + cfg["B"] @ Q
+            xdot = cfg["A"] @ self.x
+            xdot[N_DOF:] += self._Minv * Q  # B Q, B = [0; M^-1]
+            self._xdot = xdot
             self._rate_inputs = None
         return self._xdot
 
@@ -470,42 +588,65 @@ class VehicleSimulator:
 
     def output_vector(self) -> np.ndarray:
         """Every output in :attr:`OUTPUT_NAMES` order (joint-B states as floats)."""
-        p = self.params
-        inp = self.inputs
-        n = N_DOF
-        q, qd, qdd = self.x[:n], self.x[n:], self.xdot[n:]
-        y_rel = q[0:8:2] - inp.alignment  # from the actual track centre: what creepage and flanges see
-        psi = q[1:8:2]
-        xi_x = self.conicity * y_rel / p.r0 + p.a0 * inp.curvature_w + p.a0 * qd[1:8:2] / self.speed
-        xi_y = qd[0:8:2] / self.speed - psi
-        slot_angle = np.zeros(4)
-        slot_state = np.zeros(4)
-        slot_force = np.zeros(4)
-        pin_in = np.zeros(4)
-        pin_out = np.zeros(4)
+        return np.array(self.output_values(), dtype=float)
+
+    def _output_matrix(self):
+        """The outputs linear in z = [x, u, theta]: (46, 34 + 37 + n_levers) rows of q, y_rel, psi, xi_x, xi_y,
+        strokes and the relative yaws (built once; the accelerations come from the state rates)."""
+        p, n = self.params, N_DOF
+        nz = 2 * n + N_INPUTS + self.n_levers
+        ux, ut = 2 * n, 2 * n + N_INPUTS  # where u and theta start in z
+        C = np.zeros((46, nz))
+        C[0:17, 0:n] = np.eye(n)                                          # q
+        for i in range(4):
+            C[17 + i, 2 * i] = 1.0                                        # y_rel = y_w - alignment
+            C[17 + i, ux + _ALIGNMENT.start + i] = -1.0
+            C[21 + i, 2 * i + 1] = 1.0                                    # psi
+            C[25 + i] = (self.conicity / p.r0) * C[17 + i]                # xi_x
+            C[25 + i, ux + _CURVATURE.start + i] += p.a0
+            C[25 + i, n + 2 * i + 1] += p.a0 / self.speed
+            C[29 + i, n + 2 * i] = 1.0 / self.speed                       # xi_y = y_w' / v - psi
+            C[29 + i, 2 * i + 1] = -1.0
+        C[33:39, 0:n] = self._stroke_q                                    # strokes
+        C[33:39, ux:ut] = self._stroke_u
+        C[33:39, ut:] = self._stroke_theta
+        for row, (bogie, yaw) in enumerate(((9, _FRAME_YAW_TL), (12, _FRAME_YAW_TL + 1))):  # relative yaws
+            C[39 + row, bogie], C[39 + row, ux + yaw], C[39 + row, 15] = 1.0, 1.0, -1.0
+        acc = np.zeros((5, n))
+        acc[:, 14], acc[:, 15], acc[:, 16] = 1.0, self._points, -p.h0
+        return C[:41], acc
+
+    def output_values(self) -> list:
+        """Every output in :attr:`OUTPUT_NAMES` order as a list (joint-B states as ints)."""
+        if self._out_matrices is None:
+            self._out_matrices = self._output_matrix()
+        C, C_acc = self._out_matrices
+        w = C @ np.concatenate((self.x, self._u, self.theta))
+        acc = C_acc @ self.xdot[N_DOF:]
+        y_rel, xi_x, xi_y = w[17:21], w[25:29], w[29:33]
+        slot_angle, slot_state, slot_force = [0.0] * 4, [FREE] * 4, [0.0] * 4
+        pin_in, pin_out = [0.0] * 4, [0.0] * 4
+        theta, states, restoring = self.theta.tolist(), self.lever_state.tolist(), self.restoring.tolist()
+        pin = self.pin_T.tolist() if LOCKED in states else None
+        c_in, c_out = self._pin_c
         for slot, lever in enumerate(self.slots):
             if lever is None:  # unused slot (Model II L2/L4): zeros, as the contract says
                 continue
-            state = int(self.lever_state[lever])
-            slot_angle[slot] = self.theta[lever]
+            state = states[lever]
+            slot_angle[slot] = theta[lever]
             slot_state[slot] = state
             if state == LOCKED:
-                slot_force[slot] = self.pin_T[lever]
-                pin_in[slot], pin_out[slot] = self._pin_c[0] * abs(self.pin_T[lever]), self._pin_c[1] * abs(self.pin_T[lever])
+                slot_force[slot] = pin[lever]
+                pin_in[slot], pin_out[slot] = c_in * abs(pin[lever]), c_out * abs(pin[lever])
             else:
-                slot_force[slot] = self.restoring[lever]
-        acc = qdd[14] + self._points * qdd[15] - p.h0 * qdd[16]
-        strokes = self._stroke_rows @ np.concatenate([q + self._S_frame @ self._u, self.theta])
-        rel = np.array([q[9] + inp.frame_yaw[4] - q[15], q[12] + inp.frame_yaw[5] - q[15]])
-        return np.concatenate([q, y_rel, psi, np.hypot(xi_x, xi_y), p.flange_clearance - np.abs(y_rel), slot_angle,
-                               slot_state, slot_force, pin_in, pin_out, acc, strokes, rel])
+                slot_force[slot] = restoring[lever]
+        flange_margin = self.params.flange_clearance - np.abs(y_rel)
+        return (w[:25].tolist() + np.hypot(xi_x, xi_y).tolist() + flange_margin.tolist()
+                + slot_angle + slot_state + slot_force + pin_in + pin_out + acc.tolist() + w[33:41].tolist())
 
     def outputs(self) -> dict:
         """Everything the vehicle FMU reports, by contract variable name."""
-        out = dict(zip(self.OUTPUT_NAMES, self.output_vector().tolist()))
-        for name in self._INTEGER_OUTPUTS:
-            out[name] = int(out[name])
-        return out
+        return dict(zip(self.OUTPUT_NAMES, self.output_values()))
 
     # ------------------------------------------------------------------ state
     def get_state(self) -> dict:
@@ -519,6 +660,7 @@ class VehicleSimulator:
         self._xdot = np.array(state["xdot"], dtype=float)
         self._rate_inputs = None
         self.lever_state = np.array(state["lever_state"], dtype=int)
+        self._last_commands = None  # apply the next commands to the restored states
         self.theta_lock = np.array(state["theta_lock"], dtype=float)
         self.theta = np.array(state["theta"], dtype=float)
         self.pin_T = np.array(state["pin_T"], dtype=float)

@@ -8,6 +8,12 @@ a cant deficiency of about 0.065 rad (~94 mm on standard gauge) on the curve.
 Joint B starts locked (conventional form), unlocks on the curve and relocks
 after the exit.
 
+The communication step is :data:`DEFAULT_STEP_SIZE` (10 ms) with first-order-hold
+track inputs (the track sends each input's slope over the coming step, the vehicle
+integrates them as linear within it): over the default route its peaks are within
+0.25 % of a 0.25 ms run (issue 9). ``step_size=1e-3`` is the former 1 ms mode and
+``input_hold="zero-order"`` leaves the slopes unconnected (inputs held over a step).
+
 This is the layer that knows the vehicle: the track takes the vehicle's
 geometry (half wheelset base ``a`` and half bogie-pivot distance ``l0``, after
 the overrides) and a system whose track disagrees with its vehicle is refused
@@ -26,12 +32,22 @@ from bogie.cosim.master import Master
 from bogie.cosim.system import Component, Connection, SystemDescription, component_interfaces
 from bogie.units import KMH, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, choice_parameters, default_connections, resolve_choice
-from bogie_core.errors import BogieError, RouteError, SystemDescriptionError
-from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, WHEELSETS
+from bogie_core.errors import BogieError, ParameterError, RouteError, SystemDescriptionError
+from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, SLOPE_PREFIX, WHEELSETS
 from track_fmu.routes import parse_route
 from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
 DEFAULT_SPEED = 80.0 * KMH  # m/s
+#: The default communication step [s] (the one source: the SSD's and the FMUs' DefaultExperiment are written
+#: from it).
+DEFAULT_STEP_SIZE = 0.01
+#: The Gauss-Seidel order of the standard system. The controller steps first (the vehicle then sees the commands
+#: and forces it has just computed from the vehicle's outputs at the start of the step) and the track last: the
+#: track is a function of time, so stepped first it would hand the vehicle its values and slopes at the *end*
+#: of the step, which a first-order hold takes as those at its start (a whole step late).
+GAUSS_SEIDEL_ORDER = ("controller", "vehicle", "track")
+#: Input holds of :func:`standard_system`: with the slope connections or without them.
+INPUT_HOLDS = ("first-order", "zero-order")
 CONTROLLER_FMUS = {
     "curve-detection": "ControllerCurveDetection.fmu",
     "always-locked": "ControllerAlwaysLocked.fmu",
@@ -56,8 +72,9 @@ def vehicle_geometry(preset: str, overrides: str = "") -> dict:
 
 def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irregularities="fra6", seed=1,
                     speed=DEFAULT_SPEED, conicity=0.2, preset="model-2-set-2", overrides="", controller="curve-detection",
-                    start_distance=20.0, stop_time=None, step_size=1e-3, algorithm="jacobi",
-                    initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None, controller_extra=None):
+                    start_distance=20.0, stop_time=None, step_size=DEFAULT_STEP_SIZE, algorithm="jacobi",
+                    input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None,
+                    controller_extra=None):
     """A track + vehicle + controller system with the contract's standard connections.
 
     The track gets the vehicle's ``a`` and ``l0`` (see :func:`vehicle_geometry`; when the vehicle's parameters
@@ -71,13 +88,22 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         A key of :data:`CONTROLLER_FMUS` or a path to any FMU with the controller interface.
     stop_time : float, optional
         Default: until the carbody is 30 m short of the route's end.
+    step_size : float
+        Communication step [s]; the track's slopes at the start time are taken over it.
+    input_hold : {"first-order", "zero-order"}
+        "first-order" connects the track's slope outputs to the vehicle (inputs linear within a step),
+        "zero-order" leaves them unconnected (inputs held over a step).
 
     Raises
     ------
+    ParameterError
+        An unknown ``input_hold``.
     SystemDescriptionError
         A bad route (for the default stop time), or ``track_extra`` giving the track another geometry than the
         vehicle's (see :func:`geometry_problems`).
     """
+    if input_hold not in INPUT_HOLDS:
+        raise ParameterError([f"input_hold must be one of {', '.join(INPUT_HOLDS)}, got {input_hold!r}"])
     fmu_dir = Path(fmu_dir)
     if stop_time is None:
         try:
@@ -94,16 +120,18 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     # exported SSP as it is; a JSON route and non-empty overrides stay strings
     track = Component("track", str(fmu_dir / "BogieTrack.fmu"), {
         **choice_parameters("route", route, TRACK), **choice_parameters("irregularities", irregularities, TRACK),
-        "seed": seed, "speed": speed, "start_distance": start_distance, **geometry, **(track_extra or {})}, "track")
+        "seed": seed, "speed": speed, "start_distance": start_distance, "communication_step": step_size, **geometry,
+        **(track_extra or {})}, "track")
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
         **choice_parameters("preset", preset, VEHICLE), **({"overrides": overrides} if overrides else {}),
         "speed": speed, "conicity": conicity, "start_distance": start_distance, "initial_joint_b": initial_joint_b,
         **(vehicle_extra or {})}, "vehicle")
     ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}), "controller")
-    conns = [Connection(*c) for c in default_connections()]
+    conns = [Connection(*c) for c in default_connections()
+             if input_hold == "first-order" or not c[3].startswith(SLOPE_PREFIX)]
     system = SystemDescription(name=name, components=(track, ctrl, vehicle), connections=tuple(conns),
                                step_size=step_size, stop_time=stop_time, start_time=0.0, algorithm=algorithm,
-                               order=("track", "controller", "vehicle") if algorithm == "gauss-seidel" else None)
+                               order=GAUSS_SEIDEL_ORDER if algorithm == "gauss-seidel" else None)
     problems = geometry_problems(system, {"track": "track", "vehicle": "vehicle", "controller": "controller"})
     if problems:
         raise SystemDescriptionError(problems, f"system {name!r}")
@@ -209,9 +237,16 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
     return out
 
 
+def input_hold(system) -> str:
+    """"first-order" when a connection of ``system`` carries a slope variable
+    (:data:`bogie_core.names.SLOPE_PREFIX`), else "zero-order": how the consumers see their inputs within a step."""
+    return ("first-order" if any(c.end_variable.startswith(SLOPE_PREFIX) for c in system.connections)
+            else "zero-order")
+
+
 def run_system(system, out_dir, **master_options):
     """Check the geometry, then run ``system`` with the :class:`~bogie.cosim.master.Master` and the per-vehicle
-    summary (:func:`vehicle_summary`); keyword arguments go to the master (``output_interval``, ``record``,
+    summary (:func:`vehicle_summary`) and its :func:`input_hold`; keyword arguments go to the master (``output_interval``, ``record``,
     ``progress``).
 
     Returns
@@ -229,5 +264,7 @@ def run_system(system, out_dir, **master_options):
     problems = geometry_problems(system, interfaces)
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r}")
+    hold = input_hold(system)
     return Master(system, out_dir, monitor=vehicle_monitor(system, interfaces),
-                  summarise=lambda summary: vehicle_summary(summary, interfaces), **master_options).run()
+                  summarise=lambda summary: {**vehicle_summary(summary, interfaces), "input_hold": hold},
+                  **master_options).run()

@@ -40,8 +40,13 @@ def plot_study(study: Study, rows: list, out_dir) -> list:
     Other axes with a few values become separate lines (1-D) or panels (2-D, up to two such
     axes); a ``seed`` axis is averaged over (lines show the mean and the min-max band). For
     critical speeds, cases stable up to vmax are drawn at vmax. Studies of other shapes get no
-    plot. Returns the PNG paths written (``<figure>.png``).
+    plot. Returns the PNG paths written (``<figure>.png``). A co-simulation study over the communication
+    step gets its convergence plot instead (:func:`bogie.studies.convergence.plot_step_convergence`).
     """
+    if study.analysis == "cosim" and any(a.name == "step_size" and len(a.values) > 1 for a in study.axes):
+        from bogie.studies.convergence import plot_step_convergence
+
+        return plot_step_convergence(study, rows, out_dir)
     numeric = [a for a in study.axes if a.numeric and a.name not in _REPLICATE and len(a.values) > 1]
     replicate = [a for a in study.axes if a.name in _REPLICATE and len(a.values) > 1]
     others = [a for a in study.axes if a not in numeric and a not in replicate and len(a.values) > 1]

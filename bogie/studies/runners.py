@@ -123,8 +123,9 @@ def _run_cosim(spec, inputs, opts, bundle):
     system = default_scenario(fmu_dir, speed=float(inp["speed_kmh"]) * KMH, conicity=float(inp["conicity"]),
                               seed=int(inp["seed"]), controller=ctrl, preset=preset, overrides=overrides,
                               stop_time=opts["stop_time"], start_distance=opts["start_distance"],
-                              step_size=opts["step_size"], route=opts["route"],
-                              irregularities=opts["irregularities"], algorithm=opts["algorithm"])
+                              step_size=float(inp["step_size"]), route=opts["route"],
+                              irregularities=opts["irregularities"], algorithm=inp["algorithm"],
+                              input_hold=inp["input_hold"])
     out_dir = Path(tempfile.mkdtemp(prefix="bogie_sweep_case_"))
     error = None
     try:
@@ -141,7 +142,8 @@ def _run_cosim(spec, inputs, opts, bundle):
            "max_abs_lateral_displacement_mm": summary.get("max_abs_lateral_displacement_mm"),
            "max_abs_attack_angle_mrad": summary.get("max_abs_attack_angle_mrad"),
            "mode_changes": len(changes), "joint_b_changes": len(summary.get("joint_b_changes", [])),
-           "first_mode_change_s": min((c["time_s"] for c in changes), default=None)}
+           "first_mode_change_s": min((c["time_s"] for c in changes), default=None),
+           "real_time_factor": summary.get("real_time_factor")}
     if error:
         out["error"] = error
     return out
