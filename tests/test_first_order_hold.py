@@ -160,3 +160,35 @@ def test_step_errors_are_taken_against_the_finest_first_order_run():
     assert errors[("jacobi", "zero-order", 0.01)][key] == pytest.approx(5.0)
     assert errors[("gauss-seidel", "zero-order", 0.01)][key] == pytest.approx(100 * 0.5 / 10.2)
     assert errors[("jacobi", "zero-order", 0.25e-3)][key] == pytest.approx(0.0)
+
+
+def test_grid_batches_carry_the_slopes_to_the_next_grid_value():
+    # Issue 9 on issue 8's one grid mechanism: the rows GridOutputs hands the track slave at the ends of a
+    # host's (jittered) steps carry the slopes over the grid step, so u + h slope is the next row's u
+    # (relative 1e-9: the grid step of a jittered host is exact to an ulp of t_end / k).
+    from track_fmu.track_model import OUTPUT_NAMES, GridOutputs, TrackModel
+
+    h = 0.01
+    grid = GridOutputs(TrackModel({"route": "default", "speed": SPEED, "start_distance": 150.0}, 0.0, 5.0))
+    rows = []
+    for n in range(60):
+        t, t_next = 0.3 + n * h, 0.3 + (n + 1) * h
+        _, values, _ = grid.at_step_end(t, t_next - t)
+        rows.append(dict(zip(OUTPUT_NAMES, values)))
+    for a, b in zip(rows[:-1], rows[1:]):
+        for name in VEHICLE_REAL_INPUTS:
+            assert a[name] + grid.cache["h"] * a["slope_" + name] == pytest.approx(b[name], rel=1e-9, abs=1e-15), name
+
+
+def test_default_step_is_the_one_of_the_track_contract_and_the_experiments():
+    # Issue 9: the default scenario runs at 10 ms; the track's communication_step start (the step its slopes
+    # are taken over at the start time, for an importer that does not set it) and the DefaultExperiment of the
+    # FMUs and the SSD follow scenarios.DEFAULT_STEP_SIZE.
+    from bogie.cosim.build import default_experiment
+    from bogie.cosim.scenarios import DEFAULT_STEP_SIZE, default_scenario
+
+    assert DEFAULT_STEP_SIZE == 0.01
+    assert {v.name: v for v in TRACK}["communication_step"].start == DEFAULT_STEP_SIZE
+    system = default_scenario()
+    assert default_experiment()[2] == system.step_size == DEFAULT_STEP_SIZE
+    assert system.component("track").parameters["communication_step"] == DEFAULT_STEP_SIZE

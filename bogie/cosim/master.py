@@ -33,9 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
-import numpy as np
-
-from bogie.cosim.stepping import Recorder, SteppingLoop, fmi_failure
+from bogie.cosim.stepping import ExchangePlan, Recorder, SteppingLoop, fmi_failure
 from bogie.cosim.system import check_system, model_description
 from bogie_core.errors import CoSimulationError, SystemDescriptionError
 from bogie_core.names import SLOPE_PREFIX
@@ -43,20 +41,7 @@ from bogie_core.names import SLOPE_PREFIX
 __all__ = ["Master", "RunResult", "check_system", "CoSimulationError"]
 
 
-
 # ------------------------------------------------------------------------------------- runtime
-
-class _Block:
-    """Preallocated value-reference and value arrays for one FMI type of one instance."""
-
-    def __init__(self, ctype, vrs):
-        from fmpy.fmi2 import fmi2ValueReference
-
-        self.n = len(vrs)
-        self.vr = (fmi2ValueReference * self.n)(*vrs)
-        self.buf = (ctype * self.n)()
-        self.np = np.ctypeslib.as_array(self.buf) if self.n else np.zeros(0)
-
 
 class _Instance:
     def __init__(self, comp, unzip_dir, md, logger_messages):
@@ -72,24 +57,6 @@ class _Instance:
         self.instantiated = False
         self.initialized = False
         self.fatal = False
-
-    def block(self, names, type_):
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real
-
-        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[type_]
-        return _Block(ctype, [self.vars[n].valueReference for n in names])
-
-    def get(self, block, type_):
-        if block.n:
-            f = {"Real": self.fmu.fmi2GetReal, "Integer": self.fmu.fmi2GetInteger,
-                 "Boolean": self.fmu.fmi2GetBoolean}[type_]
-            f(self.fmu.component, block.vr, block.n, block.buf)
-
-    def set(self, block, type_):
-        if block.n:
-            f = {"Real": self.fmu.fmi2SetReal, "Integer": self.fmu.fmi2SetInteger,
-                 "Boolean": self.fmu.fmi2SetBoolean}[type_]
-            f(self.fmu.component, block.vr, block.n, block.buf)
 
 
 def _set_start_value(inst, name, value):
@@ -273,51 +240,20 @@ class Master:
             for name, value in inst.comp.parameters.items():
                 self._call(inst, f"set start value of {name}", t0, lambda n=name, v=value: _set_start_value(inst, n, v))
             self._call(inst, "fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
-        exchange = self._plan_exchange()
-        order = [c.name for c in self.system.components]
-        self._get_outputs(exchange, list(self.instances.values()))  # provisional values of everyone
-        for inst in self.instances.values():
-            self._set_inputs(exchange, inst)
-        pending = [self.instances[n] for n in order]
+        plan = ExchangePlan(self.instances, self.system.connections, [])  # the connected signals only
+        names = [c.name for c in self.system.components]
+        for name in names:  # provisional values of everyone
+            plan.fetch(name, t0)
+        for name in names:
+            plan.send(name, t0)
+        pending = list(names)
         while pending:
-            inst = pending.pop(0)
+            inst = self.instances[pending.pop(0)]
             self._call(inst, "fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
             inst.initialized = True
-            self._get_outputs(exchange, [inst])
+            plan.fetch(inst.name, t0)
             for other in pending:
-                self._set_inputs(exchange, other)
-
-    def _plan_exchange(self):
-        """Per instance and type: output blocks of connected sources, input blocks with their sources."""
-        plan = {"out": {}, "in": {}}
-        outputs = {}
-        for con in self.system.connections:
-            src = self.instances[con.start_component]
-            outputs.setdefault(src.name, {}).setdefault(src.vars[con.start_variable].type, [])
-            lst = outputs[src.name][src.vars[con.start_variable].type]
-            if con.start_variable not in lst:
-                lst.append(con.start_variable)
-        for name, by_type in outputs.items():
-            inst = self.instances[name]
-            plan["out"][name] = {t: (names, inst.block(names, t)) for t, names in by_type.items()}
-        inputs = {}
-        for con in self.system.connections:
-            dst = self.instances[con.end_component]
-            t = dst.vars[con.end_variable].type
-            inputs.setdefault(dst.name, {}).setdefault(t, []).append(con)
-        for name, by_type in inputs.items():
-            inst = self.instances[name]
-            plan["in"][name] = {}
-            for t, cons in by_type.items():
-                block = inst.block([c.end_variable for c in cons], t)
-                routes = {}
-                for j, c in enumerate(cons):
-                    src_names, _ = plan["out"][c.start_component][t]
-                    routes.setdefault(c.start_component, ([], []))
-                    routes[c.start_component][0].append(j)
-                    routes[c.start_component][1].append(src_names.index(c.start_variable))
-                plan["in"][name][t] = (block, [(s, np.array(d), np.array(i)) for s, (d, i) in routes.items()])
-        return plan
+                plan.send(other, t0)
 
     def _record_columns(self):
         """The recorded outputs as (component, variable, type): the given ones, or every Real and Integer
@@ -365,17 +301,6 @@ class Master:
             return fn()
         except FMICallException as exc:
             raise fmi_failure(inst, what, t, getattr(exc, "status", "?")) from None
-
-    def _get_outputs(self, exchange, insts):
-        for inst in insts:
-            for t, (_, block) in exchange["out"].get(inst.name, {}).items():
-                inst.get(block, t)
-
-    def _set_inputs(self, exchange, inst):
-        for t, (block, routes) in exchange["in"].get(inst.name, {}).items():
-            for src, dst_idx, src_idx in routes:
-                block.np[dst_idx] = exchange["out"][src][t][1].np[src_idx]
-            inst.set(block, t)
 
     def _free_all(self):
         for inst in self.instances.values():

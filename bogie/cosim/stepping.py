@@ -133,38 +133,46 @@ class ExchangePlan:
         buf = (ctype * max(n, 1))()
         self.buffers[type_] = buf
         self.views[type_] = np.ctypeslib.as_array(buf)[:n]
-        size = ctypes.sizeof(ctype)
         for k, (src, var, _, _) in enumerate(layout):
             self.positions.setdefault((type_, src, var), k)
-        # one get per contiguous run of a producer
-        gets = {}
-        k = 0
-        for src, group in itertools.groupby(layout, key=lambda e: e[0]):
+        # one get per contiguous run of a producer, one set per consumer (its inputs are contiguous)
+        self.gets[type_] = self._runs_calls(layout, buf, ctype, f"fmi2Get{type_}", component=0, variable=1)
+        self.sets[type_] = self._runs_calls(layout, buf, ctype, f"fmi2Set{type_}", component=2, variable=3)
+
+    def _runs_calls(self, layout, buf, ctype, function, component, variable):
+        """{component: [(function pointer, vr array, n, value array over the buffer)]}, one call per contiguous
+        run of ``layout`` entries of one component (entry fields ``component`` and ``variable``)."""
+        calls, k, size = {}, 0, ctypes.sizeof(ctype)
+        for comp, group in itertools.groupby(layout, key=lambda e: e[component]):
             group = list(group)
-            inst = self.instances[src]
-            fn = inst.fmu._functions[f"fmi2Get{type_}"]
-            gets.setdefault(src, []).append((fn, _vr_array(inst, [e[1] for e in group]), len(group),
-                                             (ctype * len(group)).from_buffer(buf, k * size)))
+            if comp is not _MONITOR:
+                inst = self.instances[comp]
+                calls.setdefault(comp, []).append((inst.fmu._functions[function],
+                                                   _vr_array(inst, [e[variable] for e in group]), len(group),
+                                                   (ctype * len(group)).from_buffer(buf, k * size)))
             k += len(group)
-        self.gets[type_] = gets
-        # one set per consumer (its inputs are contiguous)
-        sets = {}
-        k = 0
-        for dst, group in itertools.groupby(layout, key=lambda e: e[2]):
-            group = list(group)
-            if dst is not _MONITOR:
-                inst = self.instances[dst]
-                fn = inst.fmu._functions[f"fmi2Set{type_}"]
-                sets.setdefault(dst, []).append((fn, _vr_array(inst, [e[3] for e in group]), len(group),
-                                                 (ctype * len(group)).from_buffer(buf, k * size)))
-            k += len(group)
-        self.sets[type_] = sets
+        return calls
 
     def calls(self, component):
         """(gets, sets) of one component: lists of (function, vr array, n, value array, what)."""
         gets = [(*g, f"fmi2Get{t}") for t in TYPES for g in self.gets[t].get(component, ())]
         sets = [(*s, f"fmi2Set{t}") for t in TYPES for s in self.sets[t].get(component, ())]
         return gets, sets
+
+    def fetch(self, component, t):
+        """The fmi2Get* calls of ``component``: its exchanged (and monitored) outputs into the buffers."""
+        self._run_calls(component, self.calls(component)[0], t)
+
+    def send(self, component, t):
+        """The fmi2Set* calls of ``component``: its connected inputs from the buffers."""
+        self._run_calls(component, self.calls(component)[1], t)
+
+    def _run_calls(self, component, calls, t):
+        inst = self.instances[component]
+        for fn, vr, n, values, what in calls:
+            status = fn(inst.fmu.component, vr, n, values)
+            if status > _FMI_WARNING:
+                raise fmi_failure(inst, what, t, status)
 
     def n_calls(self):
         """FMI get and set calls of one step (without the fmi2DoStep calls)."""
@@ -300,11 +308,7 @@ class SteppingLoop:
     def fetch_all(self, t):
         """Every exchanged and monitored output now (after initialisation), into the buffers."""
         for name in self.order:
-            inst = self.instances[name]
-            for fn, vr, n, values, what in self.plan.calls(name)[0]:
-                status = fn(inst.fmu.component, vr, n, values)
-                if status > _FMI_WARNING:
-                    raise fmi_failure(inst, what, t, status)
+            self.plan.fetch(name, t)
 
     def run(self, t0, h, n_steps, recorder=None, every=1, progress=None):
         """Steps 1..n_steps from t0 with step h [s]; a row to ``recorder`` every ``every`` steps and at the end.
