@@ -282,8 +282,11 @@ def test_track_steps_with_jitter_stay_on_one_grid():
         names, values, t_grid = grid.at_step_end(t, t_next - t)
         batches.add((grid.cache["k0"], grid.cache["h"]))
         assert abs(t_grid - t_next) <= 1e-12
-        if n % 50 == 0:  # the tabulated row is the value at that grid time, bit for bit
-            assert values == [model.outputs(t_grid)[name] for name in names]
+        if n % 50 == 0:  # the tabulated row is the value at that grid time, bit for bit (the slopes over the
+            # grid step to the next grid time, issue 9)
+            k = round(t_grid / grid.cache["h"])
+            row = model.outputs_on_grid(0.0, grid.cache["h"], k, 1)
+            assert values == [float(row[name][0]) for name in names]
         assert dict(zip(names, values))["distance"] == pytest.approx(20.0 + 30.0 * t_next, abs=1e-9)
     # one grid, tabulated in batches of 50, 100, 200 steps (not one batch a step, as with an exact-h key)
     steps = [step for _, step in batches]

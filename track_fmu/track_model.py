@@ -44,6 +44,7 @@ import math
 
 from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK, resolve_choice
 from bogie_core.errors import ParameterError
+from bogie_core.names import SLOPE_PREFIX, VEHICLE_REAL_INPUTS
 
 WHEELSETS = ("w1", "w2", "w3", "w4")
 #: Irregularity source name meaning "perfect track" (outputs zero).
@@ -59,6 +60,8 @@ N_COMPONENTS = 2000
 
 PARAMETER_NAMES = tuple(v.name for v in TRACK if v.causality == "parameter")
 OUTPUT_NAMES = tuple(v.name for v in TRACK if v.causality == "output")
+#: The outputs that also go out as slopes over the coming step (first-order hold, issue 9).
+SLOPED_OUTPUTS = VEHICLE_REAL_INPUTS
 
 
 def body_offsets(l0: float, a: float) -> dict:
@@ -152,7 +155,7 @@ class TrackModel:
                     for k in params if k not in p]
         p.update({k: v for k, v in params.items() if k in p})
         self.params = p
-        for name in ("speed", "a", "l0", "min_wavelength", "max_wavelength", "g"):
+        for name in ("speed", "a", "l0", "min_wavelength", "max_wavelength", "g", "communication_step"):
             if not _finite(p[name]) or p[name] <= 0:
                 problems.append(f"parameter {name}: must be a finite number > 0, got {p[name]!r}")
         for name in ("start_distance", "irregularity_scale", "preview_distance"):
@@ -187,6 +190,7 @@ class TrackModel:
             raise ParameterError(problems)
 
         self.speed = float(p["speed"])
+        self.communication_step = float(p["communication_step"])
         self.start_distance = float(p["start_distance"])
         self.g = float(p["g"])
         import numpy as np
@@ -271,7 +275,8 @@ class TrackModel:
         return max(1, min(int(n_max), n))
 
     def outputs_batch(self, times) -> dict:
-        """Every TRACK output at many times at once: {name: ndarray}. Same values as :meth:`outputs`."""
+        """Every TRACK output but the slopes at many times at once: {name: ndarray}. Same values as
+        :meth:`outputs`; the slopes: :meth:`outputs_on_grid`."""
         import numpy as np
 
         from track_fmu.geometry import linearised_frame_offsets
@@ -320,9 +325,30 @@ class TrackModel:
                 out[f"crosslevel_{w}"] = cro[:, i]
         return out
 
-    def outputs(self, t: float) -> dict:
-        """Every TRACK output at time t, by name (plain floats)."""
-        return {k: float(a[0]) for k, a in self.outputs_batch([t]).items()}
+    def outputs_on_grid(self, start_time: float, step: float, k0: int, n: int) -> dict:
+        """Every TRACK output, slopes included, at the n grid times t_k = start_time + k step, k = k0..k0+n-1.
+
+        The slope of an output u is (u(t_{k+1}) - u(t_k)) / step: the input of a first-order hold over the
+        coming step of a fixed-step host (issue 9). Time is t0 + k h, never summed.
+
+        Returns
+        -------
+        dict
+            {name: ndarray (n,)}
+        """
+        import numpy as np
+
+        ks = k0 + np.arange(n + 1)
+        out = self.outputs_batch(start_time + ks * step)
+        for name in SLOPED_OUTPUTS:
+            out[SLOPE_PREFIX + name] = np.diff(out[name]) / step
+        return {k: a[:n] for k, a in out.items()}
+
+    def outputs(self, t: float, step: float | None = None) -> dict:
+        """Every TRACK output at time t, by name (plain floats); slopes over ``step`` [s]
+        (default the ``communication_step`` parameter)."""
+        return {k: float(a[0]) for k, a in
+                self.outputs_on_grid(t, self.communication_step if step is None else step, 0, 1).items()}
 
     def describe(self) -> str:
         p = self.chosen
@@ -345,7 +371,8 @@ class GridOutputs:
     :attr:`GRID_TOLERANCE` grid steps of a tabulated grid time takes that row. A new grid takes the step
     size when start + k*h is the step's end to a few ulps (a host that steps exactly: the same grid as
     before), else h = (t_end - start) / k (exact to an ulp of t_end / k; a jittered step size's error would
-    grow k-fold).
+    grow k-fold). The slope outputs (first-order hold, issue 9) of a row are taken over the grid step to the
+    next grid time, ``(u(t_{k+1}) - u(t_k)) / h`` (:meth:`TrackModel.outputs_on_grid`).
 
     Parameters
     ----------
@@ -375,14 +402,14 @@ class GridOutputs:
                 return cache["names"], cache["rows"][k - cache["k0"]].tolist(), start + k * h
         k = round((t_end - start) / step_size)
         if k < 1:
-            out = self.model.outputs(t_end)
+            out = self.model.outputs(t_end, step_size)
             return OUTPUT_NAMES, [out[name] for name in OUTPUT_NAMES], t_end
         h = float(step_size)
         if abs(start + k * h - t_end) > 4.0 * math.ulp(max(abs(t_end), abs(start), h)):
             h = (t_end - start) / k  # a jittered or drifted step size: the grid's step from the step's end
         grown = 2 * cache["n"] if cache is not None and abs(cache["h"] - h) <= self.GRID_TOLERANCE * h else 0
         n = self.model.grid_steps_ahead(start + k * h, h, min(self.BATCH, max(self.FIRST_BATCH, grown)))
-        batch = self.model.outputs_batch(start + (k + np.arange(n)) * h)
+        batch = self.model.outputs_on_grid(start, h, k, n)  # the slopes over the grid step too (issue 9)
         self.cache = {"h": h, "k0": k, "n": n, "names": OUTPUT_NAMES,
                       "rows": np.column_stack([batch[name] for name in OUTPUT_NAMES])}
         return self.cache["names"], self.cache["rows"][0].tolist(), start + k * h

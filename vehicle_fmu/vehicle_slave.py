@@ -7,7 +7,7 @@ import numpy as np
 
 from bogie_core.contracts import VEHICLE, resolve_choice
 from bogie_core.errors import ParameterError
-from bogie_core.names import LEVER_SLOTS, VEHICLE_REAL_INPUTS
+from bogie_core.names import LEVER_SLOTS, VEHICLE_INPUT_SLOPES, VEHICLE_REAL_INPUTS
 from bogie_core.slave_kit import ContractSlave
 
 
@@ -22,6 +22,7 @@ class BogieVehicle(ContractSlave):
         from vehicle_fmu.time_domain import VehicleSimulator as Sim
 
         self.track_inputs = self.slot(VEHICLE_REAL_INPUTS)
+        self.track_slopes = self.slot(VEHICLE_INPUT_SLOPES)  # first-order hold (issue 9)
         self.commands = self.slot(f"jointB_command_{s}" for s in LEVER_SLOTS)
         self.forces = self.slot(f"restoring_force_{s}" for s in LEVER_SLOTS)
         self.fast, self.full = self.slot(Sim.FAST_OUTPUT_NAMES), self.slot(Sim.OUTPUT_NAMES)
@@ -62,7 +63,8 @@ class BogieVehicle(ContractSlave):
         problems = input_problems(u, commands, forces)
         if problems:
             raise ParameterError(problems)
-        self.sim.set_input_vector(u, commands, forces)
+        slopes = self.track_slopes.read(self.values)  # all zero (unconnected): zero-order hold
+        self.sim.set_input_vector(u, commands, forces, np.array(slopes) if any(slopes) else None)
         self.sim.step(step_size)
         self._publish(current_time + step_size)
 
@@ -72,9 +74,7 @@ class BogieVehicle(ContractSlave):
         self.mark_stale()
 
     def refresh(self):
-        self.full.write(self.values, self.sim.output_vector().tolist())
-        for vr in self.joint_states:
-            self.values[vr] = int(self.values[vr])
+        self.full.write(self.values, self.sim.output_values())  # joint-B states as ints
 
     def physics_state(self):
         return None if self.sim is None else self.sim.get_state()

@@ -14,8 +14,9 @@ mm and mrad, mode changes) is the scenario layer's
 - Fixed step, time t_n = t0 + n*h (never summed); Jacobi (every FMU steps from
   the same inputs) or Gauss-Seidel (in the system's order, each FMU sees the
   outputs its predecessors have just produced).
-- Only connected signals (and the monitored ones) cross the FMI boundary every
-  step, through preallocated ctypes arrays; everything else is recorded at the
+- Only connected signals (and the monitored ones, riding on the same calls)
+  cross the FMI boundary every step, through shared ctypes buffers (the step
+  loop is :mod:`bogie.cosim.stepping`); everything else is recorded at the
   output interval, streamed to CSV as the run goes, so a failed run keeps what
   it computed.
 - Every failure names the component, the time and the FMU's own message, and
@@ -24,7 +25,6 @@ mm and mrad, mode changes) is the scenario layer's
 """
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 import tempfile
@@ -33,28 +33,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
-import numpy as np
-
+from bogie.cosim.stepping import ExchangePlan, Recorder, SteppingLoop, fmi_failure
 from bogie.cosim.system import check_system, model_description
 from bogie_core.errors import CoSimulationError, SystemDescriptionError
+from bogie_core.names import SLOPE_PREFIX
 
 __all__ = ["Master", "RunResult", "check_system", "CoSimulationError"]
 
 
-
 # ------------------------------------------------------------------------------------- runtime
-
-class _Block:
-    """Preallocated value-reference and value arrays for one FMI type of one instance."""
-
-    def __init__(self, ctype, vrs):
-        from fmpy.fmi2 import fmi2ValueReference
-
-        self.n = len(vrs)
-        self.vr = (fmi2ValueReference * self.n)(*vrs)
-        self.buf = (ctype * self.n)()
-        self.np = np.ctypeslib.as_array(self.buf) if self.n else np.zeros(0)
-
 
 class _Instance:
     def __init__(self, comp, unzip_dir, md, logger_messages):
@@ -70,24 +57,6 @@ class _Instance:
         self.instantiated = False
         self.initialized = False
         self.fatal = False
-
-    def block(self, names, type_):
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real
-
-        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[type_]
-        return _Block(ctype, [self.vars[n].valueReference for n in names])
-
-    def get(self, block, type_):
-        if block.n:
-            f = {"Real": self.fmu.fmi2GetReal, "Integer": self.fmu.fmi2GetInteger,
-                 "Boolean": self.fmu.fmi2GetBoolean}[type_]
-            f(self.fmu.component, block.vr, block.n, block.buf)
-
-    def set(self, block, type_):
-        if block.n:
-            f = {"Real": self.fmu.fmi2SetReal, "Integer": self.fmu.fmi2SetInteger,
-                 "Boolean": self.fmu.fmi2SetBoolean}[type_]
-            f(self.fmu.component, block.vr, block.n, block.buf)
 
 
 def _set_start_value(inst, name, value):
@@ -133,7 +102,8 @@ class Master:
     output_interval : float
         Recording interval [s]; rounded to a whole number of steps.
     record : list of "component.variable", optional
-        Variables recorded in the CSV; default every Real/Integer output.
+        Variables recorded in the CSV; default every Real/Integer output but the first-order-hold slopes
+        (:data:`bogie_core.names.SLOPE_PREFIX`).
     monitor : list of "component.variable", optional
         Fetched every step: the summary gets ``max_abs`` (the largest absolute value of each monitored Real) and
         ``changes`` (time, variable, from, to of each monitored Integer).
@@ -174,45 +144,24 @@ class Master:
                    "stop_time_s": t0 + n_steps * h, "components": {c.name: Path(c.fmu_path).name
                                                                  for c in sysd.components}}
         csv_file = None
-        n_done = 0
+        loop = None
         started = wallclock.perf_counter()
-        monitor_state = None
         try:
             self._instantiate(extract, tmp)
             self._initialise(t0, t0 + n_steps * h)
-            exchange = self._plan_exchange()
-            record = self._plan_record()
-            monitor_state = self._plan_monitor()
+            columns = self._record_columns()
+            order = list(getattr(sysd, "order", None) or [c.name for c in sysd.components])
+            loop = SteppingLoop(self.instances, order, sysd.algorithm, sysd.connections, self._monitored())
             csv_file = open(csv_path, "w", newline="")
-            writer = csv.writer(csv_file)
-            writer.writerow(["time"] + [f"{i}.{n}" for i, n, _ in record["columns"]])
-            self._get_outputs(exchange, list(self.instances.values()))
-            self._write_row(writer, csv_file, record, t0)
-            self._update_monitor(monitor_state, t0)
+            recorder = Recorder(self.instances, columns, csv_file)
+            loop.fetch_all(t0)
+            recorder.write(t0)
+            loop.monitor.update(t0)
             bar = self._progress_bar(n_steps)
-            order = [self.instances[n] for n in (getattr(sysd, "order", None) or [c.name for c in sysd.components])]
-            for n in range(n_steps):
-                t = t0 + n * h
-                if sysd.algorithm == "jacobi":
-                    for inst in order:
-                        self._set_inputs(exchange, inst)
-                    for inst in order:
-                        self._do_step(inst, t, h)
-                    self._get_outputs(exchange, order)
-                else:
-                    for inst in order:
-                        self._set_inputs(exchange, inst)
-                        self._do_step(inst, t, h)
-                        self._get_outputs(exchange, [inst])
-                n_done = n + 1
-                t_new = t0 + n_done * h
-                self._update_monitor(monitor_state, t_new)
-                if n_done % every == 0 or n_done == n_steps:
-                    self._write_row(writer, csv_file, record, t_new)
-                if bar is not None and n_done % 100 == 0:
-                    bar.update(100)
+            loop.run(t0, h, n_steps, recorder, every,
+                     None if bar is None else (lambda done: bar.update(done - bar.n)))
             if bar is not None:
-                bar.update(n_done - bar.n)
+                bar.update(loop.n_done - bar.n)
                 bar.close()
             summary["status"] = "completed"
         except SystemDescriptionError:
@@ -223,12 +172,16 @@ class Master:
             raise
         finally:
             wall = wallclock.perf_counter() - started
+            n_done = loop.n_done if loop is not None else 0
             summary["simulated_time_s"] = n_done * h
             summary["steps"] = n_done
             summary["wall_time_s"] = wall
-            summary["real_time_factor"] = (n_done * h / wall) if wall > 0 else None
-            if monitor_state is not None:
-                summary.update(self._monitor_summary(monitor_state))
+            # the stepping loop alone (start-up, FMU loading and clean-up excluded)
+            loop_wall = loop.loop_wall_time if loop is not None else 0.0
+            summary["loop_wall_time_s"] = loop_wall
+            summary["real_time_factor"] = (n_done * h / loop_wall) if loop_wall > 0 else None
+            if loop is not None:
+                summary.update({"max_abs": loop.monitor.peaks(), "changes": loop.monitor.changes})
             if self.summarise is not None:
                 summary.update(self.summarise(summary))
             if csv_file is not None:
@@ -275,64 +228,36 @@ class Master:
             inst.instantiated = True
 
     def _initialise(self, t0, t_stop):
-        """FMI 2 start-up: setupExperiment, start values, enter initialisation, then exit in the system's order.
+        """FMI 2 start-up: setupExperiment, start values, enter initialisation, then exit in component order.
 
         After each FMU exits initialisation its connected outputs are passed to the FMUs still in
         initialisation mode, so the initial outputs travel downstream (track -> controller -> vehicle in the
-        standard system) and every FMU starts from its sources' real initial values.
+        standard system) and every FMU starts from its sources' real initial values. (The components' order,
+        not the Gauss-Seidel stepping order: that one may step a source after its consumers.)
         """
         for inst in self.instances.values():
             self._call(inst, "setupExperiment", t0, lambda: inst.fmu.setupExperiment(startTime=t0, stopTime=t_stop))
             for name, value in inst.comp.parameters.items():
                 self._call(inst, f"set start value of {name}", t0, lambda n=name, v=value: _set_start_value(inst, n, v))
             self._call(inst, "fmi2EnterInitializationMode", t0, inst.fmu.enterInitializationMode)
-        exchange = self._plan_exchange()
-        order = list(getattr(self.system, "order", None) or [c.name for c in self.system.components])
-        self._get_outputs(exchange, list(self.instances.values()))  # provisional values of everyone
-        for inst in self.instances.values():
-            self._set_inputs(exchange, inst)
-        pending = [self.instances[n] for n in order]
+        plan = ExchangePlan(self.instances, self.system.connections, [])  # the connected signals only
+        names = [c.name for c in self.system.components]
+        for name in names:  # provisional values of everyone
+            plan.fetch(name, t0)
+        for name in names:
+            plan.send(name, t0)
+        pending = list(names)
         while pending:
-            inst = pending.pop(0)
+            inst = self.instances[pending.pop(0)]
             self._call(inst, "fmi2ExitInitializationMode", t0, inst.fmu.exitInitializationMode)
             inst.initialized = True
-            self._get_outputs(exchange, [inst])
+            plan.fetch(inst.name, t0)
             for other in pending:
-                self._set_inputs(exchange, other)
+                plan.send(other, t0)
 
-    def _plan_exchange(self):
-        """Per instance and type: output blocks of connected sources, input blocks with their sources."""
-        plan = {"out": {}, "in": {}}
-        outputs = {}
-        for con in self.system.connections:
-            src = self.instances[con.start_component]
-            outputs.setdefault(src.name, {}).setdefault(src.vars[con.start_variable].type, [])
-            lst = outputs[src.name][src.vars[con.start_variable].type]
-            if con.start_variable not in lst:
-                lst.append(con.start_variable)
-        for name, by_type in outputs.items():
-            inst = self.instances[name]
-            plan["out"][name] = {t: (names, inst.block(names, t)) for t, names in by_type.items()}
-        inputs = {}
-        for con in self.system.connections:
-            dst = self.instances[con.end_component]
-            t = dst.vars[con.end_variable].type
-            inputs.setdefault(dst.name, {}).setdefault(t, []).append(con)
-        for name, by_type in inputs.items():
-            inst = self.instances[name]
-            plan["in"][name] = {}
-            for t, cons in by_type.items():
-                block = inst.block([c.end_variable for c in cons], t)
-                routes = {}
-                for j, c in enumerate(cons):
-                    src_names, _ = plan["out"][c.start_component][t]
-                    routes.setdefault(c.start_component, ([], []))
-                    routes[c.start_component][0].append(j)
-                    routes[c.start_component][1].append(src_names.index(c.start_variable))
-                plan["in"][name][t] = (block, [(s, np.array(d), np.array(i)) for s, (d, i) in routes.items()])
-        return plan
-
-    def _plan_record(self):
+    def _record_columns(self):
+        """The recorded outputs as (component, variable, type): the given ones, or every Real and Integer
+        output but the first-order-hold slopes (rates for the hold, not results)."""
         columns = []
         if self.record:
             for item in self.record:
@@ -344,33 +269,20 @@ class Master:
         else:
             for inst in self.instances.values():
                 for v in inst.md.modelVariables:
-                    if v.causality == "output" and v.type in ("Real", "Integer"):
+                    if (v.causality == "output" and v.type in ("Real", "Integer")
+                            and not v.name.startswith(SLOPE_PREFIX)):
                         columns.append((inst.name, v.name, v.type))
-        blocks = {}
-        for comp, var, t in columns:
-            blocks.setdefault(comp, {}).setdefault(t, []).append(var)
-        built = {c: {t: self.instances[c].block(names, t) for t, names in by_t.items()} for c, by_t in blocks.items()}
-        index = {}
-        for comp, by_t in blocks.items():
-            for t, names in by_t.items():
-                for k, n in enumerate(names):
-                    index[(comp, n)] = (t, k)
-        return {"columns": columns, "blocks": built, "index": index}
+        return columns
 
-    def _plan_monitor(self):
-        wanted = self.monitor or []
-        cols = []
-        for item in wanted:
+    def _monitored(self):
+        """The monitored outputs as (component, variable), those of ``monitor`` that the system has."""
+        out = []
+        for item in self.monitor or []:
             comp, _, var = item.partition(".")
             inst = self.instances.get(comp)
-            if inst is not None and var in inst.vars:
-                cols.append((comp, var, inst.vars[var].type))
-        blocks = {}
-        for comp, var, t in cols:
-            blocks.setdefault(comp, {}).setdefault(t, []).append(var)
-        built = {c: {t: (names, self.instances[c].block(names, t)) for t, names in by_t.items()}
-                 for c, by_t in blocks.items()}
-        return {"blocks": built, "peak": {}, "prev": {}, "changes": []}
+            if inst is not None and var in inst.vars and inst.vars[var].type in ("Real", "Integer", "Boolean"):
+                out.append((comp, var))
+        return out
 
     def _progress_bar(self, n_steps):
         if not self.progress:
@@ -388,68 +300,7 @@ class Master:
         try:
             return fn()
         except FMICallException as exc:
-            if getattr(exc, "status", None) == 4:
-                inst.fatal = True
-            said = " | ".join(inst.messages[-5:]) or "no message"
-            raise CoSimulationError(f"component {inst.name} failed in {what} at t = {t:.6g} s "
-                                    f"(FMI status {getattr(exc, 'status', '?')}): {said}") from None
-
-    def _do_step(self, inst, t, h):
-        fmu = inst.fmu
-        self._call(inst, "fmi2DoStep", t, lambda: fmu.fmi2DoStep(fmu.component, t, h, 1))
-
-    def _get_outputs(self, exchange, insts):
-        for inst in insts:
-            for t, (_, block) in exchange["out"].get(inst.name, {}).items():
-                inst.get(block, t)
-
-    def _set_inputs(self, exchange, inst):
-        for t, (block, routes) in exchange["in"].get(inst.name, {}).items():
-            for src, dst_idx, src_idx in routes:
-                block.np[dst_idx] = exchange["out"][src][t][1].np[src_idx]
-            inst.set(block, t)
-
-    def _write_row(self, writer, fh, record, t):
-        values = {}
-        for comp, by_t in record["blocks"].items():
-            inst = self.instances[comp]
-            for typ, block in by_t.items():
-                inst.get(block, typ)
-        row = [repr(float(t))]
-        for comp, var, typ in record["columns"]:
-            _, k = record["index"][(comp, var)]
-            val = record["blocks"][comp][typ].np[k]
-            row.append(repr(float(val)) if typ == "Real" else str(int(val)))
-        writer.writerow(row)
-        fh.flush()
-        return values
-
-    def _update_monitor(self, state, t):
-        """Fetch the monitored outputs; keep running maxima (reals) and record changes (integers)."""
-        for comp, by_t in state["blocks"].items():
-            inst = self.instances[comp]
-            for typ, (names, block) in by_t.items():
-                inst.get(block, typ)
-                key = (comp, typ)
-                if typ == "Real":
-                    peak = state["peak"].get(key)
-                    absval = np.abs(block.np)
-                    state["peak"][key] = absval if peak is None else np.maximum(peak, absval)
-                else:
-                    last = state["prev"].get(key)
-                    now = block.np.copy()
-                    if last is not None and np.any(now != last):
-                        for k in np.nonzero(now != last)[0]:
-                            state["changes"].append({"time_s": round(t, 9), "variable": f"{comp}.{names[k]}",
-                                                     "from": int(last[k]), "to": int(now[k])})
-                    state["prev"][key] = now
-
-    def _monitor_summary(self, state):
-        mx = {}
-        for (comp, typ), peak in state["peak"].items():
-            names = state["blocks"][comp][typ][0]
-            mx.update({f"{comp}.{n}": float(v) for n, v in zip(names, peak)})
-        return {"max_abs": mx, "changes": state["changes"]}
+            raise fmi_failure(inst, what, t, getattr(exc, "status", "?")) from None
 
     def _free_all(self):
         for inst in self.instances.values():

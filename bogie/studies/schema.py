@@ -25,7 +25,8 @@ except ModuleNotFoundError:  # Python 3.10: the tomli backport (a dependency the
 
 from bogie.analysis.limits import LIMITS
 from bogie.analysis.ride import POINTS, STROKES
-from bogie.cosim.scenarios import CONTROLLER_FMUS
+from bogie.cosim.scenarios import CONTROLLER_FMUS, DEFAULT_STEP_SIZE, INPUT_HOLDS
+from bogie.cosim.system import ALGORITHMS
 from bogie.studies.axes import MAX_CASES, Axis, grid, is_number, parse_axis
 from bogie_core.errors import StudyError
 from track_fmu.routes import ROUTES
@@ -57,6 +58,10 @@ INPUTS = {
     "cant_deficiency": ("rad", "any", "cant deficiency phi_d"),
     "seed": ("-", "seed", "irregularity seed (integer >= 0)"),
     "controller": ("", "controller", "controller FMU: a built-in name or a path to an .fmu"),
+    "step_size": ("s", "positive", "co-simulation communication step"),
+    "algorithm": ("", "algorithm", "co-simulation master algorithm: jacobi or gauss-seidel"),
+    "input_hold": ("", "input_hold", "track inputs of the vehicle within a step: first-order (the slopes "
+                                     "connected) or zero-order (held)"),
 }
 #: Largest seed a co-simulation case may have: the track FMU's seed is an FMI 2.0 Integer (a 32-bit
 #: fmi2Integer), and a larger value would wrap silently at that boundary (seed 2**32 + 1 ran as seed 1).
@@ -167,7 +172,8 @@ def _cosim_figures(opts):
             Figure("max_abs_attack_angle_mrad", "float", "mrad", "largest |wheelset attack angle|"),
             Figure("mode_changes", "int", "", "number of controller mode changes"),
             Figure("joint_b_changes", "int", "", "number of joint-B state changes"),
-            Figure("first_mode_change_s", "float", "s", "time of the first mode change (empty = none)")]
+            Figure("first_mode_change_s", "float", "s", "time of the first mode change (empty = none)"),
+            Figure("real_time_factor", "float", "-", "simulated time / wall time of the stepping loop")]
 
 
 # Extra columns of a study with the contact choice (empty for its linear cases)
@@ -212,14 +218,13 @@ ANALYSES = {a.name: a for a in [
     Analysis(
         "cosim", "co-simulation of the default scenario (bogie.cosim.scenarios.default_scenario, "
                  "bogie.cosim.scenarios.run_system)",
-        {"speed_kmh": 80.0, "conicity": 0.2, "controller": "curve-detection", "seed": 1},
+        {"speed_kmh": 80.0, "conicity": 0.2, "controller": "curve-detection", "seed": 1,
+         "step_size": DEFAULT_STEP_SIZE, "algorithm": "jacobi", "input_hold": "first-order"},
         {"scenario": ("default", ("default",), "built-in scenario"),
          "stop_time": (None, "positive-or-none", "stop time [s] (default: the route's end)"),
          "start_distance": (20.0, "nonnegative", "carbody start position along the route [m]"),
-         "step_size": (1e-3, "positive", "communication step [s]"),
          "route": ("default", "route", "route name (track_fmu.routes) or JSON"),
          "irregularities": ("fra6", _IRREGULARITIES, "irregularity source"),
-         "algorithm": ("jacobi", ("jacobi", "gauss-seidel"), "master algorithm"),
          "output_interval": (0.1, "positive", "recording interval of the (discarded) run CSV [s]")},
         "model-2-set-2", ("max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad"),
         joint_b=False, per_case_cost="large"),
@@ -361,6 +366,11 @@ def _check_value(name, value, ctx, problems, where, base_dir, analysis=None):
             else:
                 problems.append(f"{where}: unknown controller {value!r}{did_you_mean(value, CONTROLLER_FMUS)}; use one of "
                                 f"{', '.join(CONTROLLER_FMUS)} or a path to an .fmu")
+        return value
+    if name in ("algorithm", "input_hold"):
+        allowed = ALGORITHMS if name == "algorithm" else INPUT_HOLDS
+        if value not in allowed:
+            problems.append(f"{where}: {name} must be one of {', '.join(allowed)}, got {value!r}")
         return value
     if name == "seed":
         if isinstance(value, float) and value.is_integer():
