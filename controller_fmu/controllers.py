@@ -94,6 +94,7 @@ from bogie_core.contracts import (
     by_name,
 )
 from bogie_core.errors import BogieError, ParameterError
+from bogie_core.names import BOGIES
 
 __all__ = [
     "BOGIES", "SLOT_BOGIE", "BOGIE_SLOTS", "L0", "INPUT_NAMES", "OUTPUT_NAMES",
@@ -106,7 +107,6 @@ __all__ = [
     "yaw_for_radius", "radius_for_yaw",
 ]
 
-BOGIES = ("TL", "TR")
 SLOT_BOGIE = {"L1": "TL", "L2": "TL", "L3": "TR", "L4": "TR"}
 BOGIE_SLOTS = {b: tuple(s for s in LEVER_SLOTS if SLOT_BOGIE[s] == b) for b in BOGIES}
 

@@ -40,7 +40,7 @@ from track_fmu.track_slave import BogieTrack  # noqa: E402
 
 OUTPUTS = [v.name for v in TRACK if v.causality == "output"]
 PARAMS = {v.name: v for v in TRACK if v.causality == "parameter"}
-WHEELSETS = ("w1", "w2", "w3", "w4")
+from bogie_core.names import WHEELSETS  # noqa: E402
 
 
 def curve_route(radius, direction=1, cant=0.05, length=3000.0):

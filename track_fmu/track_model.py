@@ -44,9 +44,8 @@ import math
 
 from bogie_core.contracts import BODIES_WITH_FRAMES, TRACK, resolve_choice
 from bogie_core.errors import ParameterError
-from bogie_core.names import SLOPE_PREFIX, VEHICLE_REAL_INPUTS
+from bogie_core.names import SLOPE_PREFIX, VEHICLE_REAL_INPUTS, WHEELSETS
 
-WHEELSETS = ("w1", "w2", "w3", "w4")
 #: Irregularity source name meaning "perfect track" (outputs zero).
 NO_IRREGULARITIES = "none"
 #: Grid spacing of the irregularity tables [m].

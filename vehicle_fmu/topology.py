@@ -26,18 +26,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from bogie_core.errors import ModelError, ParameterError
+from bogie_core.names import BOGIES, DOFS, WHEELSETS
 
 from .parameters import lever_lengths
 
-DOF_NAMES = (
-    "y_w1", "psi_w1", "y_w2", "psi_w2", "y_w3", "psi_w3", "y_w4", "psi_w4",
-    "y_TL", "psi_TL", "phi_TL", "y_TR", "psi_TR", "phi_TR", "y_b", "psi_b", "phi_b",
-)
+DOF_NAMES = DOFS  # Eq. (2-27) order
 DOF_UNITS = tuple("m" if n.startswith("y") else "rad" for n in DOF_NAMES)
 N_DOF = len(DOF_NAMES)
 DOF_INDEX = {name: i for i, name in enumerate(DOF_NAMES)}
-WHEELSETS = ("w1", "w2", "w3", "w4")
-BOGIES = ("TL", "TR")
 BODIES = WHEELSETS + BOGIES + ("b",)
 LOCKED_FORMS = ("levers", "thesis")
 """The two readings of the locked (conventional) form of Models I and II (Li, thesis, Sec. 7.2).
