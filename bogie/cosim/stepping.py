@@ -268,7 +268,7 @@ class Recorder:
             status = fn(inst.fmu.component, vr, n, values)
             if status > _FMI_WARNING:
                 raise fmi_failure(inst, what, t, status)
-            row += values
+            row += values[:]  # a slice of a ctypes array is one C-level copy; iterating it costs ~0.1 us a value
         self._fh.write(self._format % tuple(row))
         now = wallclock.perf_counter()
         if now - self._flushed > self.FLUSH_INTERVAL:
