@@ -20,7 +20,7 @@ __all__ = [
     "JOINT_B_FREE", "JOINT_B_RESTORING", "JOINT_B_LOCKED", "COMMAND_FREE", "COMMAND_LOCK",
     "MODE_CONVENTIONAL", "MODE_PERFECT_STEERING", "MODE_RESTORING", "default_connections", "by_name",
     "interface_table_markdown", "ROUTE_CHOICES", "IRREGULARITY_CHOICES", "PRESET_CHOICES", "CHOICE_NUMBERS",
-    "resolve_choice", "choice_parameters",
+    "resolve_choice", "choice_parameters", "FMI_INTEGER_MAX",
 ]
 
 from bogie_core.names import (
@@ -41,6 +41,11 @@ from bogie_core.names import (
     WHEELSETS,
 )
 from bogie_core.names import FLOOR_POINTS as POINTS
+
+
+#: The largest FMI 2.0 Integer (fmi2Integer is a 32-bit int): Integer parameters (the track's seed) above it
+#: would wrap in the FMU and silently repeat another value's results.
+FMI_INTEGER_MAX = 2 ** 31 - 1
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,8 @@ LIMITS = {lim.name: lim for lim in [
           "and add nothing to a weighted rms"),
     Limit("f_min", "Hz", 1e-4, 1e4, "frequencies of the ride analysis"),
     Limit("f_max", "Hz", 1e-4, 1e4, "frequencies of the ride analysis"),
+    Limit("stop_time", "s", 0.0, 1e5, "a co-simulated run's length: the track tabulates its irregularities "
+          "over the whole run up front, and 1e5 s (28 h) is longer than any railway run"),
     Limit("transition_step", "m", 1e-3, 1e4, "output and integration spacing of the transition; below 1 mm "
           "the grid only costs memory"),
 ]}

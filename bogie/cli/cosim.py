@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST, FMU_SOURCES
+from bogie.units import KMH
 
 EXIT_RUN_FAILED = 1
 
@@ -31,7 +32,10 @@ def add_commands(sub):
                          "Write SCENARIO as an SSP 1.0 archive with its FMUs, runnable by other importers (Ecos)."))
         p.add_argument("scenario", nargs="?", default="default", help="'default' or a path to an .ssp file")
         if run:
-            p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+            p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out); an existing "
+                                                                          "non-empty one is refused unless --overwrite")
+            p.add_argument("--overwrite", action="store_true",
+                           help="replace the results of an earlier run in --out (results.csv, summary.json, the PNGs)")
             p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
             p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
             p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -75,6 +79,49 @@ def _ensure_fmus(fmu_dir):
         build_fmus(fmu_dir, missing)
 
 
+#: How the CLI names the run options in its messages (:func:`bogie.cosim.scenarios.parameter_problems`).
+OPTION_LABELS = {"speed": "--speed-kmh", "conicity": "--conicity", "preset": "--vehicle", "overrides": "--set",
+                 "seed": "--seed", "step_size": "--step-size", "stop_time": "--stop-time",
+                 "output_interval": "--output-interval"}
+
+
+def _changes(args) -> dict:
+    """The scenario options given on the command line, in SI (speed in m/s)."""
+    changes = {}
+    if args.vehicle:
+        changes["preset"] = args.vehicle
+    if args.set:
+        changes["overrides"] = args.set
+    if args.speed_kmh is not None:
+        changes["speed"] = args.speed_kmh * KMH
+    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold"):
+        if getattr(args, key) is not None:
+            changes[key] = getattr(args, key)
+    if args.controller:
+        changes["controller"] = args.controller
+    return changes
+
+
+def _check_options(args):
+    """Refuse bad run options up front, before any file is written or FMU loaded (every problem at once).
+
+    Raises
+    ------
+    ParameterError
+    """
+    from bogie.cosim.scenarios import DEFAULT_STEP_SIZE, parameter_problems
+    from bogie_core.errors import ParameterError
+
+    values = _changes(args)
+    if getattr(args, "output_interval", None) is not None:
+        values["output_interval"] = args.output_interval
+    if args.scenario == "default":
+        values.setdefault("step_size", DEFAULT_STEP_SIZE)
+    problems = parameter_problems(values, OPTION_LABELS)
+    if problems:
+        raise ParameterError(problems)
+
+
 def _system(args):
     from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, with_controller
 
@@ -94,33 +141,55 @@ def _system(args):
 
         raise UnknownNameError(f"unknown scenario {args.scenario!r}: use 'default' or an .ssp file")
     _ensure_fmus(args.fmu_dir)
-    changes = {}
-    if args.vehicle:
-        changes["preset"] = args.vehicle
-    if args.set:
-        changes["overrides"] = args.set
-    if args.speed_kmh is not None:
-        changes["speed"] = args.speed_kmh / 3.6
-    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold"):
-        if getattr(args, key) is not None:
-            changes[key] = getattr(args, key)
-    if args.controller:
-        changes["controller"] = args.controller
-    return default_scenario(args.fmu_dir, **changes)
+    return default_scenario(args.fmu_dir, **_changes(args))
+
+
+#: Exit statuses of an interrupted run: the shell's 128 + signal number.
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _print_json(summary_path):
+    """The run's summary on stdout (``--json``), also after a failed or interrupted run."""
+    try:
+        summary = json.loads(Path(summary_path).read_text())
+    except (OSError, ValueError):
+        return
+    json.dump(summary, sys.stdout, indent=1)
+    sys.stdout.write("\n")
 
 
 def cmd_run(args):
+    from bogie.cosim.master import out_dir_problems
+    from bogie.cosim.plots import PLOT_FILES
     from bogie.cosim.scenarios import run_system
-    from bogie_core.errors import CoSimulationError
+    from bogie_core.errors import CoSimulationError, ParameterError
 
-    system = _system(args)
+    _check_options(args)  # bad options: refused before anything is written or loaded
     out = Path(args.out)
+    problems = out_dir_problems(out, args.overwrite)  # nothing of an earlier run is lost silently
+    if problems:
+        raise ParameterError([f"--out: {p}" for p in problems])
+    system = _system(args)
     try:
-        result = run_system(system, out, output_interval=args.output_interval, progress=not args.no_progress)
+        result = run_system(system, out, output_interval=args.output_interval, progress=not args.no_progress,
+                            overwrite=args.overwrite, outputs=PLOT_FILES)
     except CoSimulationError as exc:
+        if args.json:
+            _print_json(out / "summary.json")
         print(f"bogie run: error: {exc}\n  (the rows computed so far are in {out / 'results.csv'}, "
               f"the summary in {out / 'summary.json'})", file=sys.stderr)
-        sys.exit(EXIT_RUN_FAILED)
+        return EXIT_RUN_FAILED
+    except KeyboardInterrupt as exc:
+        if args.json:
+            _print_json(out / "summary.json")
+        signal_name = str(exc) if str(exc) in EXIT_SIGNAL else "SIGINT"
+        print(f"bogie run: interrupted ({signal_name}); the rows computed so far are in {out / 'results.csv'}, "
+              f"the summary in {out / 'summary.json'}", file=sys.stderr)
+        return EXIT_SIGNAL[signal_name]
+    except OSError:
+        if args.json:
+            _print_json(out / "summary.json")
+        raise
     if not args.no_plots:
         from bogie.cosim.plots import plot_run
 

@@ -26,6 +26,7 @@ mm and mrad, mode changes) is the scenario layer's
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import time as wallclock
@@ -35,7 +36,7 @@ from typing import Callable, Optional
 
 from bogie.cosim.stepping import ExchangePlan, Recorder, SteppingLoop, fmi_failure
 from bogie.cosim.system import check_system, model_description
-from bogie_core.errors import CoSimulationError, SystemDescriptionError
+from bogie_core.errors import CoSimulationError, ParameterError, SystemDescriptionError
 from bogie_core.names import SLOPE_PREFIX
 
 __all__ = ["Master", "RunResult", "check_system", "CoSimulationError"]
@@ -72,6 +73,56 @@ def _set_start_value(inst, name, value):
         inst.fmu.setString(vr, [str(value)])
     else:  # pragma: no cover
         raise SystemDescriptionError(f"component {inst.name}: parameter {name} has unsupported type {v.type}")
+
+
+def write_atomically(path, text: str):
+    """Write ``text`` to ``path`` through a temporary file in the same folder renamed over it: a reader sees
+    the old file or the whole new one, never a half-written one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.part")
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def out_dir_problems(out_dir, overwrite: bool) -> list:
+    """Why ``out_dir`` cannot take a run's results (empty when it can): an existing file, or an existing
+    non-empty folder without ``overwrite``. Touches nothing."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        return [f"output folder {out_dir} is an existing file, not a folder"]
+    if not overwrite and out_dir.is_dir() and any(out_dir.iterdir()):
+        return [f"output folder {out_dir} is not empty (an earlier run's results?): choose another folder, "
+                "empty it, or give --overwrite to replace its results"]
+    return []
+
+
+def prepare_out_dir(out_dir, overwrite: bool, files=("results.csv", "summary.json")):
+    """Make ``out_dir`` ready for a run's results without losing an earlier run silently (issue 10, item 1).
+
+    Raises
+    ------
+    ParameterError
+        ``out_dir`` is an existing file, or an existing non-empty folder and ``overwrite`` is False.
+    """
+    out_dir = Path(out_dir)
+    problems = out_dir_problems(out_dir, overwrite)
+    if problems:
+        raise ParameterError(problems)
+    if out_dir.is_dir():
+        for name in files:  # the earlier run's files: none may pass for this run's
+            try:
+                (out_dir / name).unlink()
+            except FileNotFoundError:
+                pass
+    out_dir.mkdir(parents=True, exist_ok=True)
 
 
 @dataclass
@@ -112,6 +163,20 @@ class Master:
         summary before it is written.
     progress : bool
         Show a progress bar.
+    overwrite : bool
+        False: an existing non-empty ``out_dir`` is refused (:class:`~bogie_core.errors.ParameterError`) after
+        the system check and before anything is written. True: the files of an earlier run there
+        (``results.csv``, ``summary.json`` and ``outputs``) are removed first, so none of them is mistaken for
+        this run's.
+    outputs : tuple of str
+        Further files a run writes into ``out_dir`` afterwards (the plots), removed with ``overwrite``.
+
+    Notes
+    -----
+    ``summary.json`` is written atomically (a temporary file renamed over it) and its ``status`` says what
+    happened: ``completed``, ``failed`` (with ``error``) or ``interrupted`` (Ctrl-C or SIGTERM, with
+    ``signal``). On every way out, a failing write (a full disk) included, the instances are terminated and
+    freed, the temporary folder is removed and the summary is written; the first error is then raised.
     """
 
     system: object
@@ -121,7 +186,11 @@ class Master:
     monitor: list | None = None
     summarise: Optional[Callable] = None
     progress: bool = True
+    overwrite: bool = True
+    outputs: tuple = ()
     instances: dict = field(default_factory=dict, init=False)
+    #: the signal that interrupted the run ("SIGINT", "SIGTERM"), None while none did
+    interrupted_by: Optional[str] = field(default=None, init=False)
 
     def run(self) -> RunResult:
         """Check, initialise and co-simulate; always terminates and frees every instance."""
@@ -131,9 +200,9 @@ class Master:
         from fmpy import extract
 
         out_dir = Path(self.out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
         csv_path = out_dir / "results.csv"
         summary_path = out_dir / "summary.json"
+        prepare_out_dir(out_dir, self.overwrite, ("results.csv", "summary.json", *self.outputs))
         sysd = self.system
         h = float(sysd.step_size)
         t0 = float(sysd.start_time)
@@ -146,6 +215,7 @@ class Master:
         csv_file = None
         loop = None
         started = wallclock.perf_counter()
+        restore = self._catch_signals()
         try:
             self._instantiate(extract, tmp)
             self._initialise(t0, t0 + n_steps * h)
@@ -167,30 +237,83 @@ class Master:
         except SystemDescriptionError:
             raise
         except CoSimulationError as exc:
+            if self.interrupted_by is not None:  # the interrupt hit inside an FMU call, which reported it as
+                summary["status"] = "interrupted"  # an error ("KeyboardInterrupt()"): it is an interrupt
+                summary["signal"] = self.interrupted_by
+                raise KeyboardInterrupt(self.interrupted_by) from None
             summary["status"] = "failed"
             summary["error"] = str(exc)
             raise
+        except KeyboardInterrupt:
+            summary["status"] = "interrupted"
+            summary["signal"] = self.interrupted_by or "SIGINT"
+            raise
+        except OSError as exc:  # writing the results (a full disk)
+            summary["status"] = "failed"
+            summary["error"] = f"writing the results: {exc}"
+            raise
         finally:
-            wall = wallclock.perf_counter() - started
-            n_done = loop.n_done if loop is not None else 0
-            summary["simulated_time_s"] = n_done * h
-            summary["steps"] = n_done
-            summary["wall_time_s"] = wall
-            # the stepping loop alone (start-up, FMU loading and clean-up excluded)
-            loop_wall = loop.loop_wall_time if loop is not None else 0.0
-            summary["loop_wall_time_s"] = loop_wall
-            summary["real_time_factor"] = (n_done * h / loop_wall) if loop_wall > 0 else None
-            if loop is not None:
-                summary.update({"max_abs": loop.monitor.peaks(), "changes": loop.monitor.changes})
-            if self.summarise is not None:
-                summary.update(self.summarise(summary))
-            if csv_file is not None:
-                csv_file.close()
-            self._free_all()
-            shutil.rmtree(tmp, ignore_errors=True)
-            if summary["status"] != "running" or n_done:
-                summary_path.write_text(json.dumps(summary, indent=1))
+            restore()
+            self._finish(summary, loop, h, started, csv_file, tmp, summary_path)
         return RunResult(summary, csv_path, summary_path)
+
+    def _finish(self, summary, loop, h, started, csv_file, tmp, summary_path):
+        """The clean-up of every way out of :meth:`run`: each step runs even when an earlier one raises (a full
+        disk failing the CSV's close); the first such error is raised at the end (when no other is on its way)."""
+        errors = []
+        wall = wallclock.perf_counter() - started
+        n_done = loop.n_done if loop is not None else 0
+        summary["simulated_time_s"] = n_done * h
+        summary["steps"] = n_done
+        summary["wall_time_s"] = wall
+        # the stepping loop alone (start-up, FMU loading and clean-up excluded)
+        loop_wall = loop.loop_wall_time if loop is not None else 0.0
+        summary["loop_wall_time_s"] = loop_wall
+        summary["real_time_factor"] = (n_done * h / loop_wall) if loop_wall > 0 else None
+        if loop is not None:
+            summary.update({"max_abs": loop.monitor.peaks(), "changes": loop.monitor.changes})
+        if self.summarise is not None:
+            summary.update(self.summarise(summary))
+        if csv_file is not None:
+            try:
+                csv_file.close()
+            except OSError as exc:
+                errors.append(exc)
+                if summary["status"] in ("running", "completed"):
+                    summary["status"] = "failed"
+                summary.setdefault("error", f"writing {Path(summary_path).parent / 'results.csv'}: {exc}")
+        self._free_all()
+        shutil.rmtree(tmp, ignore_errors=True)
+        if summary["status"] != "running" or n_done:
+            try:
+                write_atomically(summary_path, json.dumps(summary, indent=1))
+            except OSError as exc:
+                errors.append(exc)
+        if errors:
+            import sys
+
+            if sys.exc_info()[0] is None:  # no other error on its way out
+                raise errors[0]
+
+    def _catch_signals(self):
+        """Record SIGINT and SIGTERM (then raise KeyboardInterrupt as Python does for SIGINT) for the run's
+        length; returns the function restoring the previous handlers. Only in the main thread."""
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return lambda: None
+
+        def handler(signum, frame):
+            self.interrupted_by = signal.Signals(signum).name
+            raise KeyboardInterrupt(self.interrupted_by)
+
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def restore():
+            for s, h in previous.items():
+                signal.signal(s, h)
+        return restore
 
     # --------------------------------------------------------------------------- set-up
     def _instantiate(self, extract, tmp):

@@ -17,6 +17,10 @@ def read_results(csv_path) -> dict:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
+#: The files :func:`plot_run` writes (a rerun with ``--overwrite`` removes them first).
+PLOT_FILES = ("wheelsets.png", "attack_angles.png", "levers.png", "accelerations.png")
+
+
 def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
     """Write wheelsets.png, attack_angles.png, levers.png and accelerations.png; returns their paths."""
     import matplotlib

@@ -24,6 +24,7 @@ where those units appear in the co-simulation.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -32,12 +33,14 @@ from bogie.cosim.master import Master
 from bogie.cosim.system import Component, Connection, SystemDescription, component_interfaces
 from bogie.units import KMH, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, choice_parameters, default_connections, resolve_choice
+from bogie_core.contracts import FMI_INTEGER_MAX
 from bogie_core.errors import BogieError, ParameterError, RouteError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, SLOPE_PREFIX, WHEELSETS
 from track_fmu.routes import parse_route
 from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
 DEFAULT_SPEED = 80.0 * KMH  # m/s
+VEHICLE_PRESET = "model-2-set-2"  # the default vehicle preset
 #: The default communication step [s] (the one source: the SSD's and the FMUs' DefaultExperiment are written
 #: from it).
 DEFAULT_STEP_SIZE = 0.01
@@ -110,7 +113,8 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
             length = parse_route(route).length
         except RouteError as exc:
             raise SystemDescriptionError([f"track route: {p}" for p in exc.problems]) from None
-        stop_time = max((length - 30.0 - start_distance) / speed, step_size)
+        # the first grid time t0 + n*h at or after the carbody is 30 m short of the end (on the step grid)
+        stop_time = max(1, math.ceil((length - 30.0 - start_distance) / speed / step_size - 1e-9)) * step_size
     try:
         geometry = vehicle_geometry(preset, overrides)
     except BogieError:  # the vehicle FMU names it when the run starts
@@ -136,6 +140,114 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     if problems:
         raise SystemDescriptionError(problems, f"system {name!r}")
     return system
+
+
+#: The run options :func:`parameter_problems` checks, with their units: the one list the CLI and
+#: :func:`run_system` share (the vehicle's own parameters are checked by :func:`vehicle_fmu.parameters.
+#: vehicle_parameters`, the plausibility of speed and conicity by :data:`bogie.analysis.limits.LIMITS`).
+RUN_OPTIONS = {"speed": "m/s", "conicity": "1", "preset": "", "overrides": "", "seed": "1",
+               "step_size": "s", "stop_time": "s", "output_interval": "s"}
+
+
+def parameter_problems(values: dict, labels: dict | None = None, start_time: float = 0.0) -> list:
+    """Every problem of a run's options, before anything is written or any FMU is loaded (issue 10, 9 and 12).
+
+    Parameters
+    ----------
+    values : dict
+        Some of :data:`RUN_OPTIONS`: ``speed`` [m/s], ``conicity`` [1], ``preset`` and ``overrides`` (the
+        vehicle's, as the FMU takes them), ``seed``, ``step_size``, ``stop_time``, ``output_interval`` [s].
+        Missing or None entries are not checked.
+    labels : dict, optional
+        How to name each option in the messages (the CLI gives ``--speed-kmh``...).
+    start_time : float
+        The run's start [s] (for the step grid of ``stop_time``).
+
+    Returns
+    -------
+    list of str
+        Every problem at once, each naming its option; empty when all hold.
+    """
+    from bogie.analysis.limits import LIMITS
+    from bogie.cosim.system import step_grid_problems
+
+    labels = labels or {}
+    label = lambda name: labels.get(name, name)  # noqa: E731
+    problems = []
+
+    def number(name, positive=True):
+        v = values.get(name)
+        if v is None:
+            return None
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or (positive and v <= 0):
+            problems.append(f"{label(name)} must be a finite number{' > 0' if positive else ''}, got {v!r}")
+            return None
+        return float(v)
+
+    speed = number("speed")
+    if speed is not None:
+        p = LIMITS["speed_kmh"].problem(speed / KMH, label("speed"))
+        if p:
+            problems.append(p)
+    conicity = number("conicity")
+    if conicity is not None:
+        p = LIMITS["conicity"].problem(conicity, label("conicity"))
+        if p:
+            problems.append(p)
+    if values.get("preset") is not None or values.get("overrides"):
+        try:
+            vehicle_parameters(values.get("preset") or VEHICLE_PRESET, parse_overrides(values.get("overrides") or ""))
+        except BogieError as exc:
+            problems.extend(f"{label('preset')}/{label('overrides')}: {p}" if not isinstance(exc, ParameterError)
+                            else p for p in (getattr(exc, "problems", None) or [str(exc)]))
+    seed = values.get("seed")
+    if seed is not None:
+        problems.extend(seed_problems(seed, label("seed")))
+    step, stop = number("step_size"), number("stop_time")
+    if stop is not None:
+        p = LIMITS["stop_time"].problem(stop - start_time, label("stop_time"))
+        if p:
+            problems.append(p)
+    if step is not None and stop is not None:
+        problems.extend(p.replace("step_size:", f"{label('step_size')}:").replace("stop_time:", f"{label('stop_time')}:")
+                        for p in step_grid_problems(start_time, stop, step))
+    interval = number("output_interval")
+    if interval is not None and step is not None:
+        n = interval / step
+        if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+            problems.append(f"{label('output_interval')} = {interval!r} s must be a whole number of steps of "
+                            f"{step!r} s (the rows are written every n-th step)")
+    return problems
+
+
+def seed_problems(seed, label="seed") -> list:
+    """The problem of an irregularity seed outside the FMI Integer range 0 .. :data:`FMI_INTEGER_MAX` (a seed
+    would wrap to 32 bits in the FMU and silently repeat another seed's results, issue 10 item 8)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= FMI_INTEGER_MAX:
+        return [f"{label} must be an integer within 0 .. {FMI_INTEGER_MAX} (an FMI Integer), got {seed!r}"]
+    return []
+
+
+def system_parameter_problems(system, interfaces=None) -> list:
+    """:func:`parameter_problems` of every vehicle's and track's parameters of ``system`` and of its step grid."""
+    interfaces = component_interfaces(system) if interfaces is None else interfaces
+    problems = []
+    for c in system.components:
+        interface = interfaces.get(c.name)
+        if interface not in ("vehicle", "track"):
+            continue
+        values = {k: c.parameters[k] for k in ("speed", "conicity", "overrides", "seed") if k in c.parameters}
+        if interface == "vehicle" and ("preset" in c.parameters or "preset_number" in c.parameters):
+            start = {name: by_name(VEHICLE)[name].start for name in ("preset", "preset_number", "overrides")}
+            preset, problem = resolve_choice({**start, **c.parameters}, "preset", VEHICLE)
+            if problem:
+                problems.append(f"component {c.name!r}: {problem}")
+            else:
+                values["preset"] = preset
+        if interface == "track":
+            values.pop("overrides", None)
+        problems.extend(f"component {c.name!r}: {p}" for p in parameter_problems(values))
+    return problems
 
 
 def default_scenario(fmu_dir=DEFAULT_DEST, **changes):
@@ -261,7 +373,7 @@ def run_system(system, out_dir, **master_options):
         An FMU failed (the summary and the rows computed so far are written).
     """
     interfaces = component_interfaces(system)
-    problems = geometry_problems(system, interfaces)
+    problems = system_parameter_problems(system, interfaces) + geometry_problems(system, interfaces)
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r}")
     hold = input_hold(system)

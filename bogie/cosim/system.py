@@ -139,14 +139,43 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+#: Relative tolerance of "on the step grid": (stop - start) / step within this of a whole number of steps.
+GRID_TOLERANCE = 1e-9
+
+
+def step_grid_problems(start_time, stop_time, step_size) -> list:
+    """Problems of a fixed-step run from ``start_time`` to ``stop_time`` [s] with ``step_size`` [s].
+
+    The master steps t_n = t0 + n*h; a stop time off that grid would be rounded without a word, and a step
+    larger than the run would give zero steps and a "completed" run (issue 10, item 9). Both are refused,
+    naming the nearest grid times. Non-numbers and non-positive steps are left to the caller's other checks.
+    """
+    if not all(_is_number(x) and math.isfinite(x) for x in (start_time, stop_time, step_size)) or step_size <= 0:
+        return []
+    span = stop_time - start_time
+    if span <= 0:
+        return []
+    n = span / step_size
+    if n < 1 - GRID_TOLERANCE:
+        return [f"step_size: {step_size!r} s is larger than the run ({start_time!r} .. {stop_time!r} s): not one "
+                "step would be taken; use a step size <= the run's length"]
+    whole = round(n)
+    if abs(n - whole) > GRID_TOLERANCE * max(1.0, n):
+        below, above = math.floor(n), math.ceil(n)
+        return [f"stop_time: {stop_time!r} s is not on the step grid t0 + n*h (h = {step_size!r} s, t0 = "
+                f"{start_time!r} s): the nearest grid times are {start_time + below * step_size:.12g} s and "
+                f"{start_time + above * step_size:.12g} s"]
+    return []
+
+
 def structure_problems(system) -> list:
     """Every structural problem of a system description (no file access).
 
     Checks: a non-empty name; at least one component; components are :class:`Component` with unique,
     non-empty names free of ``::`` and ``.`` (Ecos identifiers are ``instance::variable``) and a known or no
     interface; parameter names are strings and values float/int/bool/str; step size finite > 0; start time
-    finite; stop time finite > start time; the algorithm; the order (each component once); connections
-    reference known components, and no input is driven twice.
+    finite; stop time finite > start time and on the step grid (:func:`step_grid_problems`); the algorithm;
+    the order (each component once); connections reference known components, and no input is driven twice.
     """
     problems = []
     if not isinstance(system.name, str) or not system.name.strip():
@@ -183,6 +212,8 @@ def structure_problems(system) -> list:
         problems.append(f"stop_time: must be a finite number, got {system.stop_time!r}")
     elif start_ok and system.stop_time <= system.start_time:
         problems.append(f"stop_time: must be > start_time = {system.start_time!r}, got {system.stop_time!r}")
+    elif start_ok:
+        problems.extend(step_grid_problems(system.start_time, system.stop_time, system.step_size))
     if system.algorithm not in ALGORITHMS:
         problems.append(f"algorithm: must be one of {', '.join(ALGORITHMS)}, got {system.algorithm!r}")
     if system.order is not None:
@@ -310,7 +341,8 @@ def check_system(system, *, unreadable=()) -> list:
     is a co-simulation FMU; a component implementing an interface (declared or matched, see
     :func:`component_interfaces`) has every contract variable with the contract's type and causality; every
     parameter is a parameter or input of the FMU and its value fits the variable's type; every connection
-    joins an output to an input of the same type.
+    joins an output to an input of the same type; a system of several components without any connection is
+    refused when one of them has inputs (they would never receive a value).
 
     Parameters
     ----------
@@ -352,6 +384,15 @@ def check_system(system, *, unreadable=()) -> list:
                 why = value_problem(vs[k][0], v)
                 if why:
                     problems.append(f"component {c.name!r}: parameter {k!r}: {why}")
+    if len(system.components) > 1 and not system.connections:  # (issue 10, item 11)
+        for c in system.components:
+            inputs = sorted(k for k, (_, causality) in (variables.get(getattr(c, "name", None)) or {}).items()
+                            if causality == "input")
+            if inputs:
+                problems.append(f"connections: the system has {len(system.components)} components and no "
+                                f"connections, so every input of component {c.name!r} ({len(inputs)}: "
+                                f"{', '.join(inputs[:3])}{', ...' if len(inputs) > 3 else ''}) would stay at its "
+                                "start value and the run would report meaningless results")
     comps = {c.name: c for c in system.components if isinstance(c, Component)}
     for conn in system.connections:
         types = []

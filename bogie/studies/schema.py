@@ -65,7 +65,7 @@ INPUTS = {
 }
 #: Largest seed a co-simulation case may have: the track FMU's seed is an FMI 2.0 Integer (a 32-bit
 #: fmi2Integer), and a larger value would wrap silently at that boundary (seed 2**32 + 1 ran as seed 1).
-FMI_INTEGER_MAX = 2 ** 31 - 1
+from bogie_core.contracts import FMI_INTEGER_MAX  # noqa: E402  (the one definition)
 
 #: Default per-case timeout [s] by per-case cost (the study key ``case_timeout_s`` overrides it): a case
 #: that runs longer is recorded with a timeout error and the others go on.
