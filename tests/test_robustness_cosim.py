@@ -17,7 +17,6 @@ import pytest
 
 from bogie.cli import main
 from bogie.cosim.system import Component, Connection, SystemDescription
-from bogie_core.contracts import FMI_INTEGER_MAX
 from bogie_core.errors import ParameterError, SystemDescriptionError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -149,6 +148,7 @@ def test_fmi_integer_max_is_one_definition():
     # issue 10 item 8: the study schema and the co-simulation check the same bound
     from bogie.cosim.scenarios import seed_problems
     from bogie.studies import schema
+    from bogie_core.contracts import FMI_INTEGER_MAX
 
     assert schema.FMI_INTEGER_MAX is FMI_INTEGER_MAX == 2 ** 31 - 1
     assert seed_problems(FMI_INTEGER_MAX) == [] and seed_problems(0) == []
@@ -344,3 +344,69 @@ def test_signal_during_a_run_cleans_up_and_says_interrupted(fmu_dir, tmp_path, s
     assert 0 < summary["steps"] < 60000
     assert json.loads((out / "summary.json").read_text()) == summary
     assert list(scratch.iterdir()) == []  # the FMUs' temporary folder removed
+
+
+# ---------------------------------------------------------------------------- items 5, 7, 14: broken controller FMUs
+def _broken_copy(src: Path, dest: Path, drop=(), edit_md=None) -> Path:
+    """A copy of FMU ``src`` without the members ``drop`` (prefixes), its modelDescription passed through
+    ``edit_md``."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if any(item.filename.startswith(d) for d in drop):
+                continue
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml" and edit_md is not None:
+                data = edit_md(data.decode()).encode()
+            zout.writestr(item, data)
+    return dest
+
+
+def _without_variable(xml: str, name: str) -> str:
+    import re
+
+    out, n = re.subn(r'<ScalarVariable\s[^>]*name="%s".*?</ScalarVariable>' % re.escape(name), "", xml, flags=re.S)
+    assert n == 1
+    return out
+
+
+@pytest.mark.fmi
+@pytest.mark.parametrize("case, expected", [
+    ("no-slave-script", r"always_free_slave.*neither in its resources"),
+    ("no-linux64-binary", r"has no binaries/linux64/ControllerAlwaysFree\.so"),
+    ("wrong-model-identifier", r"has no binaries/linux64/NoSuchIdentifier\.so"),
+    ("fmi-1.0", r"FMI 1\.0 FMU; only FMI 2\.0"),
+    ("dev-null", r"is not an FMU"),
+    ("deleted-variable", r"ModelStructure refers to variable index \d+, but there are \d+ ScalarVariables"),
+])
+def test_broken_controller_fmu_is_refused_before_instantiation(fmu_dir, tmp_path, capsys, case, expected):
+    # issue 10 items 5, 7, 14: a controller without its slave script segfaulted `bogie run`; no linux64 binary or
+    # a wrong modelIdentifier gave a traceback; FMI 1.0 "int() argument must be..."; /dev/null "not found";
+    # a deleted variable "list index out of range". Each: exit 2, one line naming the FMU and what is wrong.
+    import re
+
+    src = fmu_dir / "ControllerAlwaysFree.fmu"
+    broken = tmp_path / f"{case}.fmu"
+    if case == "no-slave-script":
+        _broken_copy(src, broken, drop=("resources/always_free_slave.py",))
+    elif case == "no-linux64-binary":
+        _broken_copy(src, broken, drop=("binaries/linux64/",))
+    elif case == "wrong-model-identifier":
+        _broken_copy(src, broken, edit_md=lambda x: x.replace('modelIdentifier="ControllerAlwaysFree"',
+                                                              'modelIdentifier="NoSuchIdentifier"'))
+    elif case == "fmi-1.0":
+        _broken_copy(src, broken, edit_md=lambda x: x.replace('fmiVersion="2.0"', 'fmiVersion="1.0"'))
+    elif case == "dev-null":
+        broken = Path("/dev/null")
+    else:
+        _broken_copy(src, broken, edit_md=lambda x: _without_variable(x, "mode_TL"))
+    # in a subprocess: on the code before the fix some of these crash the host
+    proc = subprocess.run([sys.executable, "-c", "import sys; from bogie.cli import main; sys.exit(main())", "run",
+                           "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--controller", str(broken),
+                           "--stop-time", "0.1", "--no-progress", "--no-plots"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert re.search(expected, proc.stderr) and proc.stderr.count("\n") == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o" / "results.csv").exists()

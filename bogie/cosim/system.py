@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import zipfile
 from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -268,6 +269,113 @@ def fmu_variables(fmu_path) -> dict:
             for v in model_description(fmu_path).modelVariables}
 
 
+def _model_description_xml_problems(fmu_path) -> list:
+    """What fmpy's reader would stumble on with an unhelpful message (issue 10, item 14): a missing
+    modelDescription.xml, an FMI version other than 2.0 ("int() argument must be..."), a ModelStructure index
+    beyond the ScalarVariables (a deleted variable: "list index out of range")."""
+    import xml.etree.ElementTree as ET
+
+    name = Path(fmu_path).name
+    with zipfile.ZipFile(fmu_path) as z:
+        if "modelDescription.xml" not in z.namelist():
+            return [f"{name} has no modelDescription.xml: not an FMU"]
+        info = z.getinfo("modelDescription.xml")
+        if info.file_size > 64 * 2 ** 20:
+            return [f"{name}: modelDescription.xml is {info.file_size} bytes, more than the limit of 64 MB"]
+        data = z.read(info)
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        return [f"{name}: modelDescription.xml has a DOCTYPE/ENTITY declaration (refused: entity expansion)"]
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        return [f"{name}: modelDescription.xml is not well-formed XML: {exc}"]
+    version = root.get("fmiVersion")
+    if version != "2.0":
+        return [f"{name} is an FMI {version} FMU; only FMI 2.0 co-simulation FMUs are supported"]
+    n = len(root.findall("./ModelVariables/ScalarVariable"))
+    problems = []
+    for unknown in root.iterfind("./ModelStructure//Unknown"):
+        refs = [unknown.get("index", "")] + (unknown.get("dependencies") or "").split()
+        bad = [r for r in refs if not (r.isdigit() and 1 <= int(r) <= n)]
+        if bad:
+            problems.append(f"{name}: modelDescription.xml's ModelStructure refers to variable index {bad[0]}, but "
+                            f"there are {n} ScalarVariables (a variable deleted or the indices not updated)")
+            break
+    return problems
+
+
+def fmu_archive_problems(fmu_path, md) -> list:
+    """Why the FMU at ``fmu_path`` (modelDescription ``md``) cannot be instantiated here (empty when it can).
+
+    Checked before anything is loaded, since each of these crashed or confused the host at fmi2Instantiate
+    (issue 10, items 5, 7 and 14): FMI version 2.0; a co-simulation FMU; a binary for this platform named
+    after its ``modelIdentifier``; for a pythonfmu FMU (``resources/slavemodule.txt``) the slave script it
+    names in ``resources/``.
+    """
+    from fmpy import platform, sharedLibraryExtension
+
+    name = Path(fmu_path).name
+    if md.fmiVersion != "2.0":
+        return [f"{name} is an FMI {md.fmiVersion} FMU; only FMI 2.0 co-simulation FMUs are supported"]
+    if md.coSimulation is None:
+        return [f"{name} is not a co-simulation FMU"]
+    identifier = md.coSimulation.modelIdentifier
+    problems = []
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+        binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+        if binary not in names:
+            present = sorted(n for n in names if n.startswith("binaries/") and not n.endswith("/"))
+            problems.append(f"{name} has no {binary} (modelIdentifier {identifier!r} on {platform}); its binaries: "
+                            f"{', '.join(present) or 'none'}")
+        if "resources/slavemodule.txt" in names:  # a pythonfmu FMU: its binary imports this script
+            module = z.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+            problems.extend(f"{name}: {p}" for p in _slave_script_problems(z, names, module))
+    return problems
+
+
+def _slave_script_problems(z, names, module, depth=3) -> list:
+    """The Python modules a pythonfmu FMU's slave script needs at import (its top-level imports, followed
+    into ``resources/`` ``depth`` levels) that are neither in ``resources/`` nor importable here."""
+    import ast
+    import importlib.util
+
+    def in_resources(mod):
+        base = "resources/" + mod.replace(".", "/")
+        return f"{base}.py" in names or f"{base}/__init__.py" in names
+
+    problems, seen, todo = [], set(), [(module, 0, "resources/slavemodule.txt")]
+    while todo:
+        mod, level, needed_by = todo.pop(0)
+        if mod in seen:
+            continue
+        seen.add(mod)
+        if not in_resources(mod):
+            try:
+                found = importlib.util.find_spec(mod.split(".")[0]) is not None
+            except (ImportError, ValueError):
+                found = False
+            if not found:
+                problems.append(f"its slave script needs module {mod!r} (imported by {needed_by}), which is "
+                                "neither in its resources/ nor installed here")
+            continue
+        if level >= depth:
+            continue
+        base = "resources/" + mod.replace(".", "/")
+        path = f"{base}.py" if f"{base}.py" in names else f"{base}/__init__.py"
+        try:
+            tree = ast.parse(z.read(path))
+        except SyntaxError as exc:
+            problems.append(f"{path} is not valid Python: {exc}")
+            continue
+        for node in tree.body:  # what runs at import
+            if isinstance(node, ast.Import):
+                todo.extend((a.name, level + 1, path) for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                todo.append((node.module, level + 1, path))
+    return problems
+
+
 def _read_fmus(system, skip=()):
     """{component name: variables or None} and the problems of the FMU files."""
     problems, variables, by_path = [], {}, {}
@@ -276,19 +384,27 @@ def _read_fmus(system, skip=()):
             continue
         if c.fmu_path not in by_path:
             path = Path(c.fmu_path)
-            if not path.is_file():
+            if not path.exists():
                 problems.append(f"component {c.name!r}: FMU file {c.fmu_path!r} not found")
+                by_path[c.fmu_path] = None
+            elif not path.is_file() or not zipfile.is_zipfile(path):
+                problems.append(f"component {c.name!r}: {c.fmu_path!r} is not an FMU (an FMU is a zip archive "
+                                "with a modelDescription.xml)")
+                by_path[c.fmu_path] = None
+            elif xml_problems := _model_description_xml_problems(path):
+                problems.extend(f"component {c.name!r}: {p}" for p in xml_problems)
                 by_path[c.fmu_path] = None
             else:
                 try:
                     md = model_description(path)
-                    if md.coSimulation is None:
-                        problems.append(f"component {c.name!r}: {path.name} is not a co-simulation FMU")
-                    by_path[c.fmu_path] = fmu_variables(path)
                 except Exception as exc:  # a malformed FMU: fmpy's message
                     problems.append(f"component {c.name!r}: cannot read the modelDescription of "
                                     f"{c.fmu_path!r}: {exc}")
                     by_path[c.fmu_path] = None
+                else:
+                    archive = fmu_archive_problems(path, md)
+                    problems.extend(f"component {c.name!r}: {p}" for p in archive)
+                    by_path[c.fmu_path] = None if archive else fmu_variables(path)
         variables[c.name] = by_path[c.fmu_path]
     return variables, problems
 
