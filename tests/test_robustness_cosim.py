@@ -410,3 +410,20 @@ def test_broken_controller_fmu_is_refused_before_instantiation(fmu_dir, tmp_path
     assert re.search(expected, proc.stderr) and proc.stderr.count("\n") == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "o" / "results.csv").exists()
+
+
+@pytest.mark.fmi
+def test_ssp_run_and_export_leave_no_temporary_folder(fmu_dir, tmp_path, monkeypatch, capsys):
+    # issue 10 item 15: every SSP run or export leaked a bogie_ssp_* temporary folder
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    ssp = tmp_path / "default.ssp"
+    assert main(["export-ssp", "--out", str(ssp), "--fmu-dir", str(fmu_dir), "--stop-time", "0.05"]) == 0
+    assert main(["export-ssp", str(ssp), "--out", str(tmp_path / "again.ssp"), "--fmu-dir", str(fmu_dir)]) == 0
+    assert main(["run", str(ssp), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--no-progress",
+                 "--no-plots"]) == 0
+    assert main(["run", str(ssp), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), "--no-progress",
+                 "--no-plots"]) == 2  # refused (not empty): the unpacked folder must go on that way out too
+    capsys.readouterr()
+    assert sorted(p.name for p in scratch.iterdir()) == []

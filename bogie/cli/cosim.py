@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from bogie.cosim.build import DEFAULT_DEST, FMU_SOURCES
@@ -122,20 +123,30 @@ def _check_options(args):
         raise ParameterError(problems)
 
 
+@contextmanager
 def _system(args):
-    from bogie.cosim.scenarios import CONTROLLER_FMUS, default_scenario, with_controller
-
+    """The system of ``args.scenario``, for the length of the ``with`` block: an SSP is unpacked into a temporary
+    folder removed on the way out, however the block ends (issue 10, item 15)."""
     if args.scenario.endswith(".ssp"):
         import tempfile
 
+        from bogie.cosim.scenarios import CONTROLLER_FMUS, with_controller
         from bogie.cosim.ssp import read_ssp
 
-        system = read_ssp(args.scenario, tempfile.mkdtemp(prefix="bogie_ssp_"))
-        if args.controller:
-            ctrl = args.controller
-            path = Path(args.fmu_dir) / CONTROLLER_FMUS[ctrl] if ctrl in CONTROLLER_FMUS else Path(ctrl)
-            system = with_controller(system, path)
-        return system
+        with tempfile.TemporaryDirectory(prefix="bogie_ssp_") as unpacked:
+            system = read_ssp(args.scenario, unpacked)
+            if args.controller:
+                ctrl = args.controller
+                path = Path(args.fmu_dir) / CONTROLLER_FMUS[ctrl] if ctrl in CONTROLLER_FMUS else Path(ctrl)
+                system = with_controller(system, path)
+            yield system
+        return
+    yield _default_system(args)
+
+
+def _default_system(args):
+    from bogie.cosim.scenarios import default_scenario
+
     if args.scenario != "default":
         from bogie_core.errors import UnknownNameError
 
@@ -169,10 +180,10 @@ def cmd_run(args):
     problems = out_dir_problems(out, args.overwrite)  # nothing of an earlier run is lost silently
     if problems:
         raise ParameterError([f"--out: {p}" for p in problems])
-    system = _system(args)
     try:
-        result = run_system(system, out, output_interval=args.output_interval, progress=not args.no_progress,
-                            overwrite=args.overwrite, outputs=PLOT_FILES)
+        with _system(args) as system:
+            result = run_system(system, out, output_interval=args.output_interval, progress=not args.no_progress,
+                                overwrite=args.overwrite, outputs=PLOT_FILES)
     except CoSimulationError as exc:
         if args.json:
             _print_json(out / "summary.json")
@@ -213,6 +224,7 @@ def cmd_run(args):
 def cmd_export_ssp(args):
     from bogie.cosim.ssp import write_ssp
 
-    system = _system(args)
-    path = write_ssp(system, args.out)
+    _check_options(args)
+    with _system(args) as system:
+        path = write_ssp(system, args.out)
     print(f"wrote {path}")
