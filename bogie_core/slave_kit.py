@@ -67,11 +67,12 @@ class Slot:
         Value references (indices into the slave's value list).
     """
 
-    __slots__ = ("vrs", "n", "_slice", "_getter")
+    __slots__ = ("vrs", "n", "_slice", "_getter", "fixed")
 
     def __init__(self, vrs):
         self.vrs = tuple(vrs)
         self.n = len(self.vrs)
+        self.fixed = ()  # names of the parameters among them (fixed after initialisation)
         first = self.vrs[0] if self.vrs else 0
         if self.vrs == tuple(range(first, first + self.n)):
             self._slice, self._getter = slice(first, first + self.n), None
@@ -153,6 +154,9 @@ class ContractSlave(Fmi2Slave):
         self.rejected = []   # problems of set calls since the last step: the next step is refused
         self.bad = {}        # value reference -> rejected non-finite value: steps refused until replaced
         self.failure = None
+        # the FMI phase: "instantiated" (parameters settable), "initialised" (after fmi2ExitInitializationMode:
+        # parameters are fixed), "terminated" (after fmi2Terminate: no more steps)
+        self.phase = "instantiated"
         self.start_time, self.stop_time = 0.0, None
         self._stale = False  # the lazy outputs need a refresh before they are read
         self._lazy = frozenset()
@@ -243,6 +247,7 @@ class ContractSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         # pythonfmu 0.7.0 ignores the return value (fmi2OK unless Python raises, which is fmi2Fatal): a failure
         # is reported through the log, NaN outputs and refused steps instead
+        self.phase = "initialised"
         bad_parameters = [vr for vr in self.bad if self._variables[vr].causality == "parameter"]
         if bad_parameters:
             self.fail("invalid parameters: " + "; ".join(
@@ -259,7 +264,15 @@ class ContractSlave(Fmi2Slave):
         except Exception as exc:
             self.fail(f"initialisation failed: {exc!r}")
 
+    def terminate(self):
+        self.phase = "terminated"
+
     def do_step(self, current_time, step_size):
+        if self.phase != "initialised":  # FMI 2.0: fmi2DoStep only in step mode
+            self.log_error(f"{self.instance_name}: t={current_time:g} s: step refused: fmi2DoStep "
+                           + ("after fmi2Terminate" if self.phase == "terminated"
+                              else "before fmi2ExitInitializationMode"))
+            return False
         if self.failure is not None:
             self.log_error(f"{self.instance_name}: t={current_time:g} s: step refused: {self.failure}")
             return False
@@ -317,6 +330,8 @@ class ContractSlave(Fmi2Slave):
         key = tuple(vrs)
         slot = self._writes[type_].get(key)
         if slot is not None and slot.n == n_values:
+            if self.phase != "instantiated" and slot.fixed:
+                return self._refuse_fixed(type_, slot)
             return slot
         problems = []
         if len(key) != n_values:
@@ -332,7 +347,19 @@ class ContractSlave(Fmi2Slave):
             self.rejected.append(f"fmi2Set{type_} failed: TypeError: " + "; ".join(problems))
             return None
         slot = self._writes[type_][key] = Slot(key)
+        slot.fixed = tuple(self._variables[vr].name for vr in key if self._variables[vr].causality == "parameter")
+        if self.phase != "instantiated" and slot.fixed:
+            return self._refuse_fixed(type_, slot)
         return slot
+
+    def _refuse_fixed(self, type_, slot):
+        """A set call of a parameter after initialisation: refused (the value is not stored, so it never reads
+        back other than what the dynamics use) and every later step refused with the message (issue 10, item 10;
+        the parameters are fixed: fmi2Reset and a new initialisation change them)."""
+        message = (f"fmi2Set{type_} of parameter(s) {', '.join(slot.fixed)} after initialisation refused: the "
+                   "parameters are fixed (variability 'fixed'); fmi2Reset and initialise again to change them")
+        self.fail(message)  # logged there
+        return None
 
     def set_real(self, vrs, values):
         slot = self._writer(vrs, "Real", len(values))

@@ -427,3 +427,101 @@ def test_ssp_run_and_export_leave_no_temporary_folder(fmu_dir, tmp_path, monkeyp
                  "--no-plots"]) == 2  # refused (not empty): the unpacked folder must go on that way out too
     capsys.readouterr()
     assert sorted(p.name for p in scratch.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------- item 10: the FMI phases in the kit
+def _kit_slaves():
+    pytest.importorskip("pythonfmu")
+    from controller_fmu.always_locked_slave import ControllerAlwaysLocked
+    from track_fmu.track_slave import BogieTrack
+    from vehicle_fmu.vehicle_slave import BogieVehicle
+
+    return {"vehicle": BogieVehicle, "track": BogieTrack, "controller": ControllerAlwaysLocked}
+
+
+def _initialised(cls):
+    s = cls(instance_name="x", resources=str(ROOT))
+    s.setup_experiment(0.0, None, None)
+    s.enter_initialization_mode()
+    s.exit_initialization_mode()
+    return s
+
+
+def _errors(s):
+    return [m.msg for m in s.log_queue if m.status.name == "error"]
+
+
+@pytest.mark.parametrize("which, setter, name, value", [
+    ("vehicle", "set_real", "conicity", 0.3),
+    ("vehicle", "set_real", "speed", 40.0),
+    ("vehicle", "set_string", "preset", "model-1-set-2"),
+    ("track", "set_real", "speed", 40.0),
+    ("track", "set_integer", "seed", 7),
+    ("controller", "set_real", "actuator_capacity", 1.0),
+])
+def test_parameter_set_after_initialisation_is_refused(which, setter, name, value):
+    # issue 10 item 10: conicity, speed, preset set after initialisation returned fmi2OK and read back the new
+    # value while the dynamics kept the old one. Now: not stored, named in the log, every later step refused.
+    s = _initialised(_kit_slaves()[which])
+    assert s.do_step(0.0, 0.01) is True
+    before = s.value(name)
+    getattr(s, setter)([s.vr[name]], [value])
+    assert s.value(name) == before  # reads back what the dynamics use
+    assert s.do_step(0.01, 0.01) is False
+    assert name in _errors(s)[-1] and "after initialisation" in _errors(s)[-1]
+    assert s.do_step(0.02, 0.01) is False  # latched
+
+
+def test_parameters_set_before_initialisation_are_taken():
+    s = _kit_slaves()["vehicle"](instance_name="x", resources=str(ROOT))
+    s.set_real([s.vr["conicity"]], [0.3])
+    s.setup_experiment(0.0, None, None)
+    s.enter_initialization_mode()
+    s.set_real([s.vr["speed"]], [25.0])  # FMI 2.0: initialisation mode takes exact/approx parameters too
+    s.exit_initialization_mode()
+    assert s.value("conicity") == 0.3 and s.value("speed") == 25.0
+    assert s.do_step(0.0, 0.01) is True
+    s.set_real([s.vr[n] for n in ("curvature_w1", "alignment_w1")], [1e-4, 0.0])  # inputs stay settable
+    assert s.do_step(0.01, 0.01) is True
+
+
+@pytest.mark.parametrize("which", ["vehicle", "track", "controller"])
+def test_do_step_after_terminate_is_refused(which):
+    # issue 10 item 10: doStep after terminate returned OK
+    s = _initialised(_kit_slaves()[which])
+    assert s.do_step(0.0, 0.01) is True
+    s.terminate()
+    assert s.do_step(0.01, 0.01) is False
+    assert "after fmi2Terminate" in _errors(s)[-1]
+
+
+@pytest.mark.fmi
+def test_parameter_after_initialisation_through_fmpy(built_fmus):
+    # the same through the FMI C API (fmpy): the set is refused, the next doStep returns fmi2Discard with the
+    # message, and a doStep after fmi2Terminate is refused too
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = str(built_fmus["BogieVehicle"])
+    md = read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    messages = []
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="v")
+    s.instantiate(loggingOn=True, callbacks=None)
+    try:
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        s.doStep(0.0, 0.01)
+        s.setReal([vr["conicity"]], [0.4])
+        assert s.getReal([vr["conicity"]]) == [0.2]
+        with pytest.raises(FMICallException):
+            s.doStep(0.01, 0.01)
+    finally:
+        s.terminate()
+    with pytest.raises(FMICallException):
+        s.doStep(0.02, 0.01)
+    s.freeInstance()
+    del messages
