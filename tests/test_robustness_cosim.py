@@ -525,3 +525,39 @@ def test_parameter_after_initialisation_through_fmpy(built_fmus):
         s.doStep(0.02, 0.01)
     s.freeInstance()
     del messages
+
+
+@pytest.mark.fmi
+@pytest.mark.parametrize("name", ["BogieVehicle", "BogieTrack"])
+def test_corrupt_serialised_state_through_fmpy_is_refused_without_a_crash(built_fmus, tmp_path, name):
+    # issue 10 item 4: a corrupted serialised state raised in _fmu_state_from_bytes (fmi2Fatal) and the next FMI
+    # call segfaulted the host. In a subprocess (a crash must not take pytest down).
+    script = textwrap.dedent(f"""
+        from fmpy import extract, read_model_description
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import FMU2Slave
+        path = {str(built_fmus[name])!r}
+        md = read_model_description(path)
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="x")
+        s.instantiate(loggingOn=True)
+        s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
+        s.doStep(0.0, 0.01)
+        blob = bytearray(s.serializeFMUstate(s.getFMUstate()))
+        blob[len(blob) // 2:] = b"\\x00garbage" * (len(blob) // 18 + 1)
+        try:
+            state = s.deSerializeFMUstate(bytes(blob[:len(blob)]))
+            s.setFMUstate(state)
+        except FMICallException as exc:
+            print("refused at restore", exc)
+        try:
+            s.doStep(0.01, 0.01)
+            print("step ok")
+        except FMICallException as exc:
+            print("step refused", exc)
+        s.terminate(); s.freeInstance()
+        print("alive")
+    """)
+    res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
+    assert "step refused" in res.stdout and res.stdout.strip().endswith("alive"), res.stdout
