@@ -61,6 +61,7 @@ def _intact(folder: Path, files: dict) -> bool:
     # item 6: implausible values hung in the track's initialisation
     (["--speed-kmh", "1e9", "--stop-time", "0.2"], "--speed-kmh"),
     (["--stop-time", "1e9"], "--stop-time"),
+    (["--stop-time", "20000"], "the run's distance"),  # 444 km at 80 km/h: the track tabulates all of it
 ])
 def test_bad_run_options_refused_before_anything_is_written_or_loaded(capsys, tmp_path, argv, culprit):
     # issue 10 items 1, 6, 8, 9, 12: exit 2, one line naming the option, no FMU built or loaded (the FMU

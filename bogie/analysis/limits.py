@@ -86,6 +86,9 @@ LIMITS = {lim.name: lim for lim in [
     Limit("f_max", "Hz", 1e-4, 1e4, "frequencies of the ride analysis"),
     Limit("stop_time", "s", 0.0, 1e5, "a co-simulated run's length: the track tabulates its irregularities "
           "over the whole run up front, and 1e5 s (28 h) is longer than any railway run"),
+    Limit("run_distance", "m", 0.0, 2e4, "the distance a co-simulated run covers (speed x run time): the track "
+          "tabulates its irregularities (0.05 m grid) and frames over all of it at initialisation (~0.5 ms and "
+          "~4 kB a metre: 200 km took 106 s and 870 MB), and 20 km is longer than any built-in route"),
     Limit("transition_step", "m", 1e-3, 1e4, "output and integration spacing of the transition; below 1 mm "
           "the grid only costs memory"),
 ]}

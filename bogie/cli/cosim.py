@@ -110,7 +110,7 @@ def _check_options(args):
     ------
     ParameterError
     """
-    from bogie.cosim.scenarios import DEFAULT_STEP_SIZE, parameter_problems
+    from bogie.cosim.scenarios import DEFAULT_SPEED, DEFAULT_STEP_SIZE, parameter_problems
     from bogie_core.errors import ParameterError
 
     values = _changes(args)
@@ -118,6 +118,7 @@ def _check_options(args):
         values["output_interval"] = args.output_interval
     if args.scenario == "default":
         values.setdefault("step_size", DEFAULT_STEP_SIZE)
+        values.setdefault("speed", DEFAULT_SPEED)
     problems = parameter_problems(values, OPTION_LABELS)
     if problems:
         raise ParameterError(problems)

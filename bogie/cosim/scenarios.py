@@ -208,6 +208,11 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
         p = LIMITS["stop_time"].problem(stop - start_time, label("stop_time"))
         if p:
             problems.append(p)
+    if speed is not None and stop is not None:
+        p = LIMITS["run_distance"].problem(speed * (stop - start_time),
+                                           f"the run's distance ({label('speed')} x {label('stop_time')})")
+        if p:
+            problems.append(p)
     if step is not None and stop is not None:
         problems.extend(p.replace("step_size:", f"{label('step_size')}:").replace("stop_time:", f"{label('stop_time')}:")
                         for p in step_grid_problems(start_time, stop, step))
@@ -246,7 +251,10 @@ def system_parameter_problems(system, interfaces=None) -> list:
                 values["preset"] = preset
         if interface == "track":
             values.pop("overrides", None)
-        problems.extend(f"component {c.name!r}: {p}" for p in parameter_problems(values))
+            if isinstance(system.stop_time, (int, float)) and isinstance(system.start_time, (int, float)):
+                values["stop_time"] = system.stop_time  # the distance the track tabulates
+        problems.extend(f"component {c.name!r}: {p}"
+                        for p in parameter_problems(values, start_time=getattr(system, "start_time", 0.0)))
     return problems
 
 
