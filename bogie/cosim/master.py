@@ -191,6 +191,7 @@ class Master:
     instances: dict = field(default_factory=dict, init=False)
     #: the signal that interrupted the run ("SIGINT", "SIGTERM"), None while none did
     interrupted_by: Optional[str] = field(default=None, init=False)
+    _deferring: bool = field(default=False, init=False, repr=False)
 
     def run(self) -> RunResult:
         """Check, initialise and co-simulate; always terminates and frees every instance."""
@@ -253,8 +254,12 @@ class Master:
             summary["error"] = f"writing the results: {exc}"
             raise
         finally:
-            restore()
-            self._finish(summary, loop, h, started, csv_file, tmp, summary_path)
+            self._deferring = True  # a second signal during the clean-up is recorded, not raised into it
+            try:
+                self._finish(summary, loop, h, started, csv_file, tmp, summary_path)
+            finally:
+                self._deferring = False
+                restore()
         return RunResult(summary, csv_path, summary_path)
 
     def _finish(self, summary, loop, h, started, csv_file, tmp, summary_path):
@@ -305,8 +310,9 @@ class Master:
             return lambda: None
 
         def handler(signum, frame):
-            self.interrupted_by = signal.Signals(signum).name
-            raise KeyboardInterrupt(self.interrupted_by)
+            self.interrupted_by = self.interrupted_by or signal.Signals(signum).name
+            if not self._deferring:
+                raise KeyboardInterrupt(self.interrupted_by)
 
         previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
 
