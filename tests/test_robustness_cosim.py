@@ -127,7 +127,8 @@ def test_system_of_several_components_without_connections_is_refused(fmu_dir):
     # side by side stay a valid system
     from bogie.cosim.system import check_system
 
-    comps = (Component("track", str(fmu_dir / "BogieTrack.fmu")), Component("vehicle", str(fmu_dir / "BogieVehicle.fmu")))
+    comps = (Component("track", str(fmu_dir / "BogieTrack.fmu")),
+             Component("vehicle", str(fmu_dir / "BogieVehicle.fmu")))
     problems = check_system(SystemDescription("s", comps, (), step_size=0.01, stop_time=1.0))
     assert any("no connections" in p and "'vehicle'" in p for p in problems), problems
     assert not any("'track'" in p for p in problems), problems
@@ -304,7 +305,8 @@ def interrupting_controller(tmp_path_factory):
 
 
 def _run_cli(args, **kw):
-    return subprocess.Popen([sys.executable, "-c", "import sys; from bogie.cli import main; sys.exit(main())", "run", "--no-progress", "--no-plots", "--json", *args],
+    return subprocess.Popen([sys.executable, "-c", "import sys; from bogie.cli import main; sys.exit(main())", "run",
+                             "--no-progress", "--no-plots", "--json", *args],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 

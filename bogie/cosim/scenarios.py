@@ -214,7 +214,8 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
         if p:
             problems.append(p)
     if step is not None and stop is not None:
-        problems.extend(p.replace("step_size:", f"{label('step_size')}:").replace("stop_time:", f"{label('stop_time')}:")
+        problems.extend(p.replace("step_size:", f"{label('step_size')}:")
+                        .replace("stop_time:", f"{label('stop_time')}:")
                         for p in step_grid_problems(start_time, stop, step))
     interval = number("output_interval")
     if interval is not None and step is not None:
@@ -366,8 +367,8 @@ def input_hold(system) -> str:
 
 def run_system(system, out_dir, **master_options):
     """Check the geometry, then run ``system`` with the :class:`~bogie.cosim.master.Master` and the per-vehicle
-    summary (:func:`vehicle_summary`) and its :func:`input_hold`; keyword arguments go to the master (``output_interval``, ``record``,
-    ``progress``).
+    summary (:func:`vehicle_summary`) and its :func:`input_hold`; keyword arguments go to the master
+    (``output_interval``, ``record``, ``progress``, ``overwrite``, ``outputs``).
 
     Returns
     -------
@@ -376,7 +377,10 @@ def run_system(system, out_dir, **master_options):
     Raises
     ------
     SystemDescriptionError
-        Every problem of :func:`~bogie.cosim.system.check_system` and :func:`geometry_problems`.
+        Every problem of :func:`system_parameter_problems` (implausible speed, conicity, seed, run length...),
+        :func:`geometry_problems` and :func:`~bogie.cosim.system.check_system`, before any FMU is loaded.
+    ParameterError
+        ``out_dir`` not empty and ``overwrite=False`` (see :class:`~bogie.cosim.master.Master`).
     CoSimulationError
         An FMU failed (the summary and the rows computed so far are written).
     """
