@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import zipfile
 from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -139,14 +140,43 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+#: Relative tolerance of "on the step grid": (stop - start) / step within this of a whole number of steps.
+GRID_TOLERANCE = 1e-9
+
+
+def step_grid_problems(start_time, stop_time, step_size) -> list:
+    """Problems of a fixed-step run from ``start_time`` to ``stop_time`` [s] with ``step_size`` [s].
+
+    The master steps t_n = t0 + n*h; a stop time off that grid would be rounded without a word, and a step
+    larger than the run would give zero steps and a "completed" run (issue 10, item 9). Both are refused,
+    naming the nearest grid times. Non-numbers and non-positive steps are left to the caller's other checks.
+    """
+    if not all(_is_number(x) and math.isfinite(x) for x in (start_time, stop_time, step_size)) or step_size <= 0:
+        return []
+    span = stop_time - start_time
+    if span <= 0:
+        return []
+    n = span / step_size
+    if n < 1 - GRID_TOLERANCE:
+        return [f"step_size: {step_size!r} s is larger than the run ({start_time!r} .. {stop_time!r} s): not one "
+                "step would be taken; use a step size <= the run's length"]
+    whole = round(n)
+    if abs(n - whole) > GRID_TOLERANCE * max(1.0, n):
+        below, above = math.floor(n), math.ceil(n)
+        return [f"stop_time: {stop_time!r} s is not on the step grid t0 + n*h (h = {step_size!r} s, t0 = "
+                f"{start_time!r} s): the nearest grid times are {start_time + below * step_size:.12g} s and "
+                f"{start_time + above * step_size:.12g} s"]
+    return []
+
+
 def structure_problems(system) -> list:
     """Every structural problem of a system description (no file access).
 
     Checks: a non-empty name; at least one component; components are :class:`Component` with unique,
     non-empty names free of ``::`` and ``.`` (Ecos identifiers are ``instance::variable``) and a known or no
     interface; parameter names are strings and values float/int/bool/str; step size finite > 0; start time
-    finite; stop time finite > start time; the algorithm; the order (each component once); connections
-    reference known components, and no input is driven twice.
+    finite; stop time finite > start time and on the step grid (:func:`step_grid_problems`); the algorithm;
+    the order (each component once); connections reference known components, and no input is driven twice.
     """
     problems = []
     if not isinstance(system.name, str) or not system.name.strip():
@@ -183,6 +213,8 @@ def structure_problems(system) -> list:
         problems.append(f"stop_time: must be a finite number, got {system.stop_time!r}")
     elif start_ok and system.stop_time <= system.start_time:
         problems.append(f"stop_time: must be > start_time = {system.start_time!r}, got {system.stop_time!r}")
+    elif start_ok:
+        problems.extend(step_grid_problems(system.start_time, system.stop_time, system.step_size))
     if system.algorithm not in ALGORITHMS:
         problems.append(f"algorithm: must be one of {', '.join(ALGORITHMS)}, got {system.algorithm!r}")
     if system.order is not None:
@@ -237,6 +269,113 @@ def fmu_variables(fmu_path) -> dict:
             for v in model_description(fmu_path).modelVariables}
 
 
+def _model_description_xml_problems(fmu_path) -> list:
+    """What fmpy's reader would stumble on with an unhelpful message (issue 10, item 14): a missing
+    modelDescription.xml, an FMI version other than 2.0 ("int() argument must be..."), a ModelStructure index
+    beyond the ScalarVariables (a deleted variable: "list index out of range")."""
+    import xml.etree.ElementTree as ET
+
+    name = Path(fmu_path).name
+    with zipfile.ZipFile(fmu_path) as z:
+        if "modelDescription.xml" not in z.namelist():
+            return [f"{name} has no modelDescription.xml: not an FMU"]
+        info = z.getinfo("modelDescription.xml")
+        if info.file_size > 64 * 2 ** 20:
+            return [f"{name}: modelDescription.xml is {info.file_size} bytes, more than the limit of 64 MB"]
+        data = z.read(info)
+    if b"<!DOCTYPE" in data or b"<!ENTITY" in data:
+        return [f"{name}: modelDescription.xml has a DOCTYPE/ENTITY declaration (refused: entity expansion)"]
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        return [f"{name}: modelDescription.xml is not well-formed XML: {exc}"]
+    version = root.get("fmiVersion")
+    if version != "2.0":
+        return [f"{name} is an FMI {version} FMU; only FMI 2.0 co-simulation FMUs are supported"]
+    n = len(root.findall("./ModelVariables/ScalarVariable"))
+    problems = []
+    for unknown in root.iterfind("./ModelStructure//Unknown"):
+        refs = [unknown.get("index", "")] + (unknown.get("dependencies") or "").split()
+        bad = [r for r in refs if not (r.isdigit() and 1 <= int(r) <= n)]
+        if bad:
+            problems.append(f"{name}: modelDescription.xml's ModelStructure refers to variable index {bad[0]}, but "
+                            f"there are {n} ScalarVariables (a variable deleted or the indices not updated)")
+            break
+    return problems
+
+
+def fmu_archive_problems(fmu_path, md) -> list:
+    """Why the FMU at ``fmu_path`` (modelDescription ``md``) cannot be instantiated here (empty when it can).
+
+    Checked before anything is loaded, since each of these crashed or confused the host at fmi2Instantiate
+    (issue 10, items 5, 7 and 14): FMI version 2.0; a co-simulation FMU; a binary for this platform named
+    after its ``modelIdentifier``; for a pythonfmu FMU (``resources/slavemodule.txt``) the slave script it
+    names in ``resources/``.
+    """
+    from fmpy import platform, sharedLibraryExtension
+
+    name = Path(fmu_path).name
+    if md.fmiVersion != "2.0":
+        return [f"{name} is an FMI {md.fmiVersion} FMU; only FMI 2.0 co-simulation FMUs are supported"]
+    if md.coSimulation is None:
+        return [f"{name} is not a co-simulation FMU"]
+    identifier = md.coSimulation.modelIdentifier
+    problems = []
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+        binary = f"binaries/{platform}/{identifier}{sharedLibraryExtension}"
+        if binary not in names:
+            present = sorted(n for n in names if n.startswith("binaries/") and not n.endswith("/"))
+            problems.append(f"{name} has no {binary} (modelIdentifier {identifier!r} on {platform}); its binaries: "
+                            f"{', '.join(present) or 'none'}")
+        if "resources/slavemodule.txt" in names:  # a pythonfmu FMU: its binary imports this script
+            module = z.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+            problems.extend(f"{name}: {p}" for p in _slave_script_problems(z, names, module))
+    return problems
+
+
+def _slave_script_problems(z, names, module, depth=3) -> list:
+    """The Python modules a pythonfmu FMU's slave script needs at import (its top-level imports, followed
+    into ``resources/`` ``depth`` levels) that are neither in ``resources/`` nor importable here."""
+    import ast
+    import importlib.util
+
+    def in_resources(mod):
+        base = "resources/" + mod.replace(".", "/")
+        return f"{base}.py" in names or f"{base}/__init__.py" in names
+
+    problems, seen, todo = [], set(), [(module, 0, "resources/slavemodule.txt")]
+    while todo:
+        mod, level, needed_by = todo.pop(0)
+        if mod in seen:
+            continue
+        seen.add(mod)
+        if not in_resources(mod):
+            try:
+                found = importlib.util.find_spec(mod.split(".")[0]) is not None
+            except (ImportError, ValueError):
+                found = False
+            if not found:
+                problems.append(f"its slave script needs module {mod!r} (imported by {needed_by}), which is "
+                                "neither in its resources/ nor installed here")
+            continue
+        if level >= depth:
+            continue
+        base = "resources/" + mod.replace(".", "/")
+        path = f"{base}.py" if f"{base}.py" in names else f"{base}/__init__.py"
+        try:
+            tree = ast.parse(z.read(path))
+        except SyntaxError as exc:
+            problems.append(f"{path} is not valid Python: {exc}")
+            continue
+        for node in tree.body:  # what runs at import
+            if isinstance(node, ast.Import):
+                todo.extend((a.name, level + 1, path) for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                todo.append((node.module, level + 1, path))
+    return problems
+
+
 def _read_fmus(system, skip=()):
     """{component name: variables or None} and the problems of the FMU files."""
     problems, variables, by_path = [], {}, {}
@@ -245,19 +384,27 @@ def _read_fmus(system, skip=()):
             continue
         if c.fmu_path not in by_path:
             path = Path(c.fmu_path)
-            if not path.is_file():
+            if not path.exists():
                 problems.append(f"component {c.name!r}: FMU file {c.fmu_path!r} not found")
+                by_path[c.fmu_path] = None
+            elif not path.is_file() or not zipfile.is_zipfile(path):
+                problems.append(f"component {c.name!r}: {c.fmu_path!r} is not an FMU (an FMU is a zip archive "
+                                "with a modelDescription.xml)")
+                by_path[c.fmu_path] = None
+            elif xml_problems := _model_description_xml_problems(path):
+                problems.extend(f"component {c.name!r}: {p}" for p in xml_problems)
                 by_path[c.fmu_path] = None
             else:
                 try:
                     md = model_description(path)
-                    if md.coSimulation is None:
-                        problems.append(f"component {c.name!r}: {path.name} is not a co-simulation FMU")
-                    by_path[c.fmu_path] = fmu_variables(path)
                 except Exception as exc:  # a malformed FMU: fmpy's message
                     problems.append(f"component {c.name!r}: cannot read the modelDescription of "
                                     f"{c.fmu_path!r}: {exc}")
                     by_path[c.fmu_path] = None
+                else:
+                    archive = fmu_archive_problems(path, md)
+                    problems.extend(f"component {c.name!r}: {p}" for p in archive)
+                    by_path[c.fmu_path] = None if archive else fmu_variables(path)
         variables[c.name] = by_path[c.fmu_path]
     return variables, problems
 
@@ -310,7 +457,8 @@ def check_system(system, *, unreadable=()) -> list:
     is a co-simulation FMU; a component implementing an interface (declared or matched, see
     :func:`component_interfaces`) has every contract variable with the contract's type and causality; every
     parameter is a parameter or input of the FMU and its value fits the variable's type; every connection
-    joins an output to an input of the same type.
+    joins an output to an input of the same type; a system of several components without any connection is
+    refused when one of them has inputs (they would never receive a value).
 
     Parameters
     ----------
@@ -352,6 +500,15 @@ def check_system(system, *, unreadable=()) -> list:
                 why = value_problem(vs[k][0], v)
                 if why:
                     problems.append(f"component {c.name!r}: parameter {k!r}: {why}")
+    if len(system.components) > 1 and not system.connections:  # (issue 10, item 11)
+        for c in system.components:
+            inputs = sorted(k for k, (_, causality) in (variables.get(getattr(c, "name", None)) or {}).items()
+                            if causality == "input")
+            if inputs:
+                problems.append(f"connections: the system has {len(system.components)} components and no "
+                                f"connections, so every input of component {c.name!r} ({len(inputs)}: "
+                                f"{', '.join(inputs[:3])}{', ...' if len(inputs) > 3 else ''}) would stay at its "
+                                "start value and the run would report meaningless results")
     comps = {c.name: c for c in system.components if isinstance(c, Component)}
     for conn in system.connections:
         types = []
