@@ -564,3 +564,18 @@ def test_corrupt_serialised_state_through_fmpy_is_refused_without_a_crash(built_
     res = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, (res.returncode, res.stderr[-2000:])
     assert "step refused" in res.stdout and res.stdout.strip().endswith("alive"), res.stdout
+
+
+def test_export_ssp_into_a_folder_is_refused_up_front_and_leaves_nothing(tmp_path):
+    """Issue 10 item 7: `export-ssp --out DIR` gave a traceback and left DIR.part; now one line, exit 2, no .part."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "dir"
+    folder.mkdir()
+    done = subprocess.run([sys.executable, "-c", "import sys; from bogie.cli import main; sys.exit(main())",
+                           "export-ssp", "--out", str(folder)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "is a folder" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "dir.part").exists()

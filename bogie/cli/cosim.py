@@ -223,9 +223,14 @@ def cmd_run(args):
 
 
 def cmd_export_ssp(args):
-    from bogie.cosim.ssp import write_ssp
+    from bogie.cosim.ssp import ssp_path_problems, write_ssp
 
     _check_options(args)
+    problems = ssp_path_problems(args.out)  # before the FMUs are built or anything is written
+    if problems:
+        from bogie_core.errors import ParameterError
+
+        raise ParameterError([f"--out: {p}" for p in problems])
     with _system(args) as system:
         path = write_ssp(system, args.out)
     print(f"wrote {path}")

@@ -195,7 +195,7 @@ def write_ssp(system: SystemDescription, path) -> Path:
         whose types differ, an interface variable missing). Nothing is written then.
     """
     path = Path(path)
-    problems = check_system(system)
+    problems = ssp_path_problems(path) + check_system(system)
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r} (writing {path})")
     variables = {c.name: fmu_variables(c.fmu_path) for c in system.components}
@@ -223,12 +223,28 @@ def write_ssp(system: SystemDescription, path) -> Path:
     ssd = ssd_bytes(system, sources, connectors, variables, units)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(SSD_FILE, ssd)
-        for fmu, arc in sources.items():
-            z.write(fmu, arc)
-    os.replace(tmp, path)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(SSD_FILE, ssd)
+            for fmu, arc in sources.items():
+                z.write(fmu, arc)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no half-written archive is left behind
+        raise
     return path
+
+
+def ssp_path_problems(path) -> list:
+    """Why ``path`` cannot take an SSP archive (empty when it can): a folder, or a ``.part`` beside it that is one."""
+    path = Path(path)
+    problems = []
+    if path.is_dir():
+        problems.append(f"{path} is a folder: give the .ssp file to write, e.g. {path / 'system.ssp'}")
+    part = path.with_name(path.name + ".part")
+    if part.is_dir():
+        problems.append(f"{part} is a folder: the archive is written there first; remove it or choose another name")
+    return problems
 
 
 def ssd_bytes(system, sources, connectors, variables, units) -> bytes:
