@@ -173,7 +173,7 @@ def _slopes(variables, make):
 # ------------------------------------------------------------------------------------------- track
 TRACK = tuple(
     [
-        _p("route", "String", "", "route name (default, thesis-transition, reverse-curves) or a JSON route "
+        _p("route", "String", "", "route name (default, thesis-transition, reverse-curves, turnout) or a JSON route "
            "{\"sections\": [...]}", "default"),
         _p("irregularities", "String", "", "track irregularity PSD: none, thesis (Table 2.3) or fra1..fra6", "fra6"),
         _p("seed", "Integer", "", "seed of the irregularity synthesis", 1),
