@@ -47,6 +47,7 @@ import math
 import numpy as np
 import scipy.linalg
 
+from bogie_core.checks import positive_problems
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 
 from .contact import (
@@ -341,10 +342,7 @@ class NonlinearVehicleIntegrator:
 
     def __init__(self, model, speed, conicity, contact: WheelsetContact, h, force=None, wheelset_curvature=0.0,
                  divergence_limit=0.1, wheelset_dofs=None, relinearise_tolerance=RELINEARISE_TOLERANCE):
-        problems = []
-        for name, value in (("speed", speed), ("conicity", conicity), ("h", h)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                problems.append(f"{name} must be > 0, got {value!r}")
+        problems = positive_problems((("speed", speed), ("conicity", conicity), ("h", h)))
         if problems:
             raise ParameterError(problems)
         self.model = model

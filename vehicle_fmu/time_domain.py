@@ -41,11 +41,12 @@ import numpy as np
 #: relative difference below which two step sizes share their discretisation
 STEP_SIZE_TOLERANCE = 1e-9
 
+from bogie_core.checks import positive_problems
 from bogie_core.errors import InstabilityError, ParameterError
 
 from .assembly import build_vehicle, irregularity_input_matrix
-from .state_space import discretise_foh
 from .forcing import cant_deficiency_force, curvature_creep_force
+from .state_space import discretise_foh
 from .topology import DOF_NAMES, N_DOF
 
 FREE, RESTORING, LOCKED = 0, 1, 2
@@ -219,11 +220,8 @@ class VehicleSimulator:
 
     def __init__(self, params, speed, conicity, initial_joint_b=LOCKED, lock_tolerance=0.5e-3,
                  divergence_limit=0.05):
-        problems = []
-        for name, value in (("speed", speed), ("conicity", conicity), ("lock_tolerance", lock_tolerance),
-                            ("divergence_limit", divergence_limit)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                problems.append(f"{name} must be > 0, got {value!r}")
+        problems = positive_problems((("speed", speed), ("conicity", conicity), ("lock_tolerance", lock_tolerance),
+                                      ("divergence_limit", divergence_limit)))
         if initial_joint_b not in (FREE, LOCKED):
             problems.append(f"initial_joint_b must be 0 (free) or 2 (locked), got {initial_joint_b!r}")
         if problems:

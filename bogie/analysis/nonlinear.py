@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bogie.units import KMH
+from bogie_core.checks import positive_problems
 from bogie_core.errors import InstabilityError, ModelError, ParameterError
 from vehicle_fmu.contact import (
     ContactParameters,
@@ -282,10 +283,7 @@ def nonlinear_transition(model, conicity: float, route=None, speed: float = 20.0
     """
     from .transition import curve_forcing, thesis_transition_route
 
-    problems = []
-    for name, value in (("conicity", conicity), ("speed", speed), ("h", h)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            problems.append(f"{name} must be > 0, got {value!r}")
+    problems = positive_problems((("conicity", conicity), ("speed", speed), ("h", h)))
     if problems:
         raise ParameterError(problems)
     route = route or thesis_transition_route()
@@ -545,11 +543,9 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
     amplitude_floor : float
         Smallest extrapolated amplitude that counts as a persisting cycle [m] (:class:`HuntingStage`).
     """
-    problems = []
-    for name, value in (("conicity", conicity), ("stop_speed", stop_speed), ("speed_step", speed_step),
-                        ("speed_tolerance", speed_tolerance), ("stage_duration", stage_duration), ("h", h)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            problems.append(f"{name} must be > 0, got {value!r}")
+    problems = positive_problems((("conicity", conicity), ("stop_speed", stop_speed), ("speed_step", speed_step),
+                                  ("speed_tolerance", speed_tolerance), ("stage_duration", stage_duration),
+                                  ("h", h)))
     if problems:
         raise ParameterError(problems)
     contact = contact or ContactParameters()
