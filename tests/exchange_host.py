@@ -37,11 +37,13 @@ def host_environment() -> dict:
     return env
 
 
-def write_plan(system, unzip_root: Path, record, plan_path: Path, every: int, logging: bool = False) -> list:
+def write_plan(system, unzip_root: Path, record, plan_path: Path, every: int, logging: bool = False,
+               stop_time: float | None = None) -> list:
     """Write the host's plan for ``system`` (a SystemDescription); returns the recorded column names.
 
     The FMUs are unpacked under ``unzip_root``; components, parameters and connections are the
-    system's (as read back from the exported SSD), in the order the master initialises them.
+    system's (as read back from the exported SSD), in the order the master initialises them. ``stop_time``
+    (s) replaces the system's stop time when given.
     """
     from fmpy import read_model_description
 
@@ -73,7 +75,8 @@ def write_plan(system, unzip_root: Path, record, plan_path: Path, every: int, lo
         comp, _, name = item.partition(".")
         v = variables[comp][name]
         lines.append(f"record {'real' if v.type == 'Real' else 'int'} {index[comp]} {v.valueReference}")
-    n_steps = int(round((system.stop_time - system.start_time) / system.step_size))
+    stop = system.stop_time if stop_time is None else stop_time
+    n_steps = int(round((stop - system.start_time) / system.step_size))
     lines.append(f"logging {int(logging)}")
     lines.append(f"run {float(system.start_time)!r} {float(system.step_size)!r} {n_steps} {every} "
                  f"{float(system.start_time + n_steps * system.step_size)!r}")

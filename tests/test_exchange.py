@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -27,6 +28,8 @@ from bogie_core.contracts import (
 )
 
 from exchange_host import compile_host, host_environment, write_plan
+
+VALGRIND_SUPPRESSIONS = Path(__file__).with_name("c_host") / "valgrind.supp"
 
 STOP = 2.0  # s of co-simulation in the hosts (issue 8: at least 2 s)
 EVERY = 50  # steps between recorded rows
@@ -106,8 +109,8 @@ def test_vehicle_discretisation_is_shared_by_jittered_steps():
 
 def test_binary_patch_of_the_pythonfmu_library(tmp_path):
     """bogie.cosim.fmu_binary on pythonfmu 0.7.0's own export library: DT_NEEDED on libpython and the helper,
-    finalizePythonInterpreter returning at once (idempotent), and an unknown binary refused by name."""
-    import shutil
+    finalizePythonInterpreter returning at once, the worker's PyEval_RestoreThread + Py_Finalize calls replaced
+    by one nop (issue 8 item 2; both idempotent), and an unknown binary refused by name."""
     import subprocess as sp
 
     import pythonfmu
@@ -115,6 +118,8 @@ def test_binary_patch_of_the_pythonfmu_library(tmp_path):
     from bogie.cosim.fmu_binary import (
         FINALIZE_SYMBOL,
         GLOBAL_PYTHON_LIBRARY,
+        WORKER_FINALIZE_CALLS,
+        WORKER_SYMBOL,
         _patchelf,
         dynamic_symbol_offset,
         libpython_soname,
@@ -140,6 +145,18 @@ def test_binary_patch_of_the_pythonfmu_library(tmp_path):
     broken[dynamic_symbol_offset(before, FINALIZE_SYMBOL) + 5] ^= 0xFF
     other.write_bytes(bytes(broken))
     with pytest.raises(DependencyError, match="Other.so: finalizePythonInterpreter is not pythonfmu 0.7.0's"):
+        patch_linux_binary(other)
+    # the worker: two calls (e8 rel32) in pythonfmu's binary, a ten-byte nop after the patch, nothing else changed
+    calls = dynamic_symbol_offset(before, WORKER_SYMBOL) + WORKER_FINALIZE_CALLS
+    assert before[calls] == 0xE8 and before[calls + 5] == 0xE8
+    assert data[calls:calls + 10] == bytes.fromhex("662e0f1f840000000000")  # nopw %cs:0x0(%rax,%rax,1)
+    worker = dynamic_symbol_offset(data, WORKER_SYMBOL)
+    assert worker == dynamic_symbol_offset(before, WORKER_SYMBOL)
+    assert data[worker:calls] == before[worker:calls] and data[calls + 10:calls + 0x100] == before[calls + 10:calls + 0x100]
+    broken = bytearray(before)
+    broken[calls + 1] ^= 0xFF
+    other.write_bytes(bytes(broken))
+    with pytest.raises(DependencyError, match="Other.so: pythonfmu::PyState::Worker is not pythonfmu 0.7.0's"):
         patch_linux_binary(other)
 
 
@@ -315,17 +332,23 @@ def exchange_run(built_fmus, tmp_path_factory):
     return {"work": work, "ssp": ssp, "system": back, "master": master}
 
 
-def _run_c_host(exchange_run, runs):
-    """Run the compiled C host ``runs`` times on the exported system; returns [(CompletedProcess, csv path)]."""
+def _host_plan(exchange_run, stop_time=None):
+    """The compiled C host and its plan for the exported system (to ``stop_time`` s if given)."""
     work = exchange_run["work"]
     exe = compile_host(work)
-    plan = work / "plan.txt"
-    write_plan(exchange_run["system"], work / "unpacked", KEY_RESULTS, plan, EVERY)
+    plan = work / ("plan.txt" if stop_time is None else f"plan_{stop_time:g}s.txt")
+    write_plan(exchange_run["system"], work / "unpacked", KEY_RESULTS, plan, EVERY, stop_time=stop_time)
+    return exe, plan
+
+
+def _run_c_host(exchange_run, runs, stop_time=None):
+    """Run the compiled C host ``runs`` times on the exported system; returns [(CompletedProcess, csv path)]."""
+    exe, plan = _host_plan(exchange_run, stop_time)
     env = host_environment()
     assert "LD_PRELOAD" not in env
     done = []
     for run in range(runs):
-        out = work / f"host{run}.csv"
+        out = exchange_run["work"] / f"host{run}.csv"
         done.append((subprocess.run([str(exe), str(plan), str(out)], env=env, capture_output=True, text=True,
                                     timeout=300), out))
     return done
@@ -346,16 +369,51 @@ def test_plain_c_host_runs_the_exported_system(exchange_run):
     assert np.abs(master[:, 1:5]).max() > 1e-5 and master[-1, KEY_RESULTS.index("track.distance") + 1] > 60.0
 
 
+EXIT_RUNS = 40  # C host runs in a row that must all exit 0 (issue 8 item 2)
+EXIT_STOP = 0.1  # s simulated in those runs: start-up and exit dominate a run (~1.3 s) either way
+
+
 @pytest.mark.fmi
-@pytest.mark.xfail(strict=False, reason="open defect (issue 8 item 2): after all its work and every "
-                   "fmi2FreeInstance, the C host still segfaults at process exit in about 1 run of 5 (measured "
-                   "3 of 15 and 2 of 10, 2026-12-16): heap corruption found by Py_FinalizeEx's garbage "
-                   "collection, run by pythonfmu::PyState::Worker from the track library's static shared_ptr "
-                   "destructor while the three FMU libraries' states are torn down")
 def test_plain_c_host_exits_cleanly(exchange_run):
-    """Issue 8 item 2: the C host exits with status 0, five runs in a row."""
-    for run, (done, _) in enumerate(_run_c_host(exchange_run, 5)):
-        assert done.returncode == 0, f"run {run}: exit {done.returncode}\n{done.stderr[-3000:]}"
+    """Issue 8 item 2: after its work and every fmi2FreeInstance, the C host exits with status 0, run after run,
+    and valgrind sees no invalid memory access.
+
+    Before the worker patch of bogie.cosim.fmu_binary (module docstring, 4) the host segfaulted at exit in
+    about 1 run of 10 (measured 10 of 100 runs at 0.1 s and 5 of 50 at 2 s, 2026-12-16), in Py_Finalize run
+    by pythonfmu's worker thread after the C++ static destructors of scipy's _uarray: EXIT_RUNS runs then all
+    pass with probability 0.9**40 = 1.5 %. The valgrind run sees the defect in every run (an invalid read in
+    free_keys_object of the exception type that _uarray's globals_free releases a second time), so with
+    valgrind installed this test fails on the unpatched worker for certain. The suppressions
+    (tests/c_host/valgrind.supp) cover one false positive of the dynamic loader only.
+    """
+    exe, plan = _host_plan(exchange_run, EXIT_STOP)
+    env = host_environment()
+    checked = None
+    if shutil.which("valgrind"):  # started first: it runs for ~50 s, beside the plain runs
+        log = exchange_run["work"] / "valgrind-host.log"
+        checked = (subprocess.Popen(["valgrind", "--undef-value-errors=no", "--num-callers=30", f"--log-file={log}",
+                                     f"--suppressions={VALGRIND_SUPPRESSIONS}", str(exe), str(plan),
+                                     str(exchange_run["work"] / "valgrind-host.csv")],
+                                    env={**env, "PYTHONMALLOC": "malloc"}, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.PIPE, text=True), log)
+    all_exited = False
+    try:
+        for run in range(EXIT_RUNS):
+            done = subprocess.run([str(exe), str(plan), str(exchange_run["work"] / f"exit{run}.csv")], env=env,
+                                  capture_output=True, text=True, timeout=300)
+            assert done.stderr.rstrip().endswith("host: done") and done.returncode == 0, \
+                f"run {run} of {EXIT_RUNS}: exit {done.returncode}\n{done.stderr[-3000:]}"
+        all_exited = True
+    finally:
+        if checked is not None and not all_exited:  # a failed run: stop valgrind too
+            checked[0].kill()
+            checked[0].communicate()
+    if checked is not None:
+        proc, log = checked
+        _, err = proc.communicate(timeout=600)
+        text = log.read_text()
+        assert proc.returncode == 0 and err.rstrip().endswith("host: done"), f"exit {proc.returncode}\n{err[-3000:]}"
+        assert "ERROR SUMMARY: 0 errors" in text, text[-6000:]
 
 
 @pytest.mark.fmi

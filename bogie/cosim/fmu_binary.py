@@ -28,11 +28,35 @@ pythonfmu 0.7.0 ships one prebuilt export library (``libpythonfmu-export.so``, c
    ``RTLD_GLOBAL | RTLD_NOLOAD`` (promoting it to the global scope, loading nothing new). It sits beside
    the FMU library (``RUNPATH`` ``$ORIGIN``).
 
+4. The interpreter's finalisation runs too late in a host that is not Python. The library that starts the
+   interpreter (the first instantiated) does it on a thread of its own (``pythonfmu::PyState::Worker``),
+   which waits there and runs ``Py_Finalize`` when that library's static ``pyState`` is destroyed. Such a
+   library is never unloaded (it defines ``STB_GNU_UNIQUE`` symbols, so ``dlclose`` keeps it mapped), so
+   this happens only in ``exit()``, and last: ``exit()`` runs the C++ static destructors in the reverse
+   order of their registration, and every extension module that Python loaded registered its own after
+   this library. Python's ``Py_Finalize`` then meets extension modules whose C++ statics are already
+   destroyed. scipy's ``_uarray`` (imported by ``scipy.fft``, ``scipy.signal``, ...) is one: its static
+   ``py_ref BackendNotImplementedError`` releases its reference to that exception type in its destructor
+   (without the GIL, and without clearing the pointer), and the module's ``m_free`` (``globals_free``),
+   called by ``Py_Finalize``'s garbage collection, releases it a second time. The type is freed while the
+   module still refers to it, and the collection goes on through freed memory (valgrind: invalid read in
+   ``free_keys_object`` of a block freed by ``globals_free``; gdb: the type's reference count falls from
+   8 to 7 between ``exit()`` and ``Py_FinalizeEx`` with no Python code run); the host segfaults at exit,
+   in ``unlink_chunk``, in about one run of five. No finalisation ordering inside ``exit()`` can be right
+   for every extension module, and a process that exits needs none: :func:`patch_linux_binary` removes the
+   two calls ``PyEval_RestoreThread(mainPyThread); Py_Finalize();`` from the worker (ten bytes become one
+   ten-byte ``nop``), so the interpreter stays initialised, idle and without the GIL taken, until the
+   process ends, as after ``os._exit``: Python-level ``atexit`` functions do not run and unflushed
+   ``sys.stdout`` text is lost (our slaves report through the FMI logger). Python hosts are untouched: there
+   the worker finds the host's interpreter running and never finalises it. The patch checks the exact
+   bytes of pythonfmu 0.7.0's worker (SHA-256) and refuses any other binary.
+
 Everything needed comes from PyPI (``patchelf``), Debian (a C compiler) and the standard library (the
 ELF symbol lookup below).
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import struct
@@ -46,7 +70,7 @@ from pathlib import Path
 from bogie_core.errors import DependencyError
 
 __all__ = ["patch_linux_binary", "patch_fmu", "repack_fmu", "libpython_soname", "dynamic_symbol_offset", "global_python_source",
-           "FINALIZE_SYMBOL", "GLOBAL_PYTHON_LIBRARY"]
+           "FINALIZE_SYMBOL", "WORKER_SYMBOL", "WORKER_FINALIZE_CALLS", "GLOBAL_PYTHON_LIBRARY"]
 
 FINALIZE_SYMBOL = "finalizePythonInterpreter"
 GLOBAL_PYTHON_LIBRARY = "libbogie_global_python.so"
@@ -54,6 +78,16 @@ GLOBAL_PYTHON_LIBRARY = "libbogie_global_python.so"
 _FINALIZE_PROLOGUE = bytes.fromhex("f30f1efa55660fefc053")
 _ENDBR64 = bytes.fromhex("f30f1efa")
 _RET = b"\xc3"
+#: ``pythonfmu::PyState::Worker()``, the thread function that starts and finalises the interpreter (4.)
+WORKER_SYMBOL = "_ZN9pythonfmu7PyState6WorkerEv"
+_WORKER_SIZE = 0x160  # bytes of pythonfmu 0.7.0's Worker (its .dynsym size)
+#: offset in the Worker of ``call PyEval_RestoreThread@plt; call Py_Finalize@plt`` and their bytes in 0.7.0
+WORKER_FINALIZE_CALLS = 0xAC
+_WORKER_CALLS = bytes.fromhex("e83f25feff" "e81a27feff")
+_NOP10 = bytes.fromhex("662e0f1f840000000000")  # nopw %cs:0x0(%rax,%rax,1)
+#: SHA-256 of the 0.7.0 Worker's bytes, as shipped and with the two calls replaced by _NOP10
+_WORKER_SHA256 = "b617e7fe9a01a015754830e96d900fbb18d190add9efcdffc9f063165c80c741"
+_WORKER_PATCHED_SHA256 = "e8c3d49c5408e53d83cc0e124b9d2f78c1198220aecca8a161f26aa8cc8fbc97"
 
 
 def libpython_soname() -> str:
@@ -133,6 +167,20 @@ def _release_once(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
+def _keep_interpreter_at_exit(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    at = dynamic_symbol_offset(bytes(data), WORKER_SYMBOL)
+    digest = hashlib.sha256(bytes(data[at:at + _WORKER_SIZE])).hexdigest()
+    if digest == _WORKER_PATCHED_SHA256:
+        return  # already patched
+    if digest != _WORKER_SHA256:
+        raise DependencyError(f"{path.name}: pythonfmu::PyState::Worker is not pythonfmu 0.7.0's (SHA-256 {digest}); "
+                              "refusing to patch an unknown binary")
+    calls = at + WORKER_FINALIZE_CALLS
+    data[calls:calls + len(_NOP10)] = _NOP10
+    path.write_bytes(bytes(data))
+
+
 def global_python_source(soname: str) -> str:
     """C source of :data:`GLOBAL_PYTHON_LIBRARY` for the libpython named ``soname`` (module docstring, 3)."""
     return ("/* generated by bogie.cosim.fmu_binary: put the libpython that this FMU's library needs into the\n"
@@ -159,7 +207,7 @@ def _compile_global_python(dest: Path, soname: str) -> None:
 
 
 def patch_linux_binary(path) -> None:
-    """Make a pythonfmu 0.7.0 ``linux64`` FMU library loadable and exit-safe in any host (module docstring).
+    """Make a pythonfmu 0.7.0 ``linux64`` FMU library loadable and exit-safe in any host (module docstring, 1-4).
 
     Parameters
     ----------
@@ -168,6 +216,7 @@ def patch_linux_binary(path) -> None:
     """
     path = Path(path)
     _release_once(path)
+    _keep_interpreter_at_exit(path)
     soname = libpython_soname()
     patchelf = _patchelf()
     _compile_global_python(path.with_name(GLOBAL_PYTHON_LIBRARY), soname)

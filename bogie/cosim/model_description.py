@@ -209,10 +209,11 @@ Python {version}.</li>
 <li>If numpy or scipy cannot be imported, <code>fmi2Instantiate</code> returns NULL; the reason is written to
 the process's standard error and, with logging on, to the FMI logger (status fmi2Fatal).</li>
 </ul>
-<p>On Linux the pythonfmu 0.7.0 double release of its static state at exit is patched out of
-<code>binaries/linux64</code> (the win64 binary is pythonfmu's, unpatched). Known defect: a C host that loads
-several of these FMUs can still crash at process exit (about one run in five, after all its work and every
-<code>fmi2FreeInstance</code>), in the interpreter's finalisation that pythonfmu runs at exit. It accepts any communication step size; <code>DefaultExperiment</code> gives the one of
+<p>On Linux two pythonfmu 0.7.0 exit defects are patched out of <code>binaries/linux64</code> (the win64
+binary is pythonfmu's, unpatched): the double release of its static state, and the interpreter's
+finalisation inside <code>exit()</code>, after the extension modules' C++ statics were destroyed (it crashed
+C hosts at exit). In a host that is not Python the embedded interpreter is therefore never finalised: it stays
+idle until the process ends, and Python <code>atexit</code> functions do not run. It accepts any communication step size; <code>DefaultExperiment</code> gives the one of
 the default scenario. Outputs are <code>initial="calculated"</code>: read them after
 <code>fmi2ExitInitializationMode</code>. String choices (route, irregularities, preset) also have Integer
 parameters (<code>route_number</code>, <code>irregularities_number</code>, <code>preset_number</code>) for tools
