@@ -83,7 +83,6 @@ WORKER_SYMBOL = "_ZN9pythonfmu7PyState6WorkerEv"
 _WORKER_SIZE = 0x160  # bytes of pythonfmu 0.7.0's Worker (its .dynsym size)
 #: offset in the Worker of ``call PyEval_RestoreThread@plt; call Py_Finalize@plt`` and their bytes in 0.7.0
 WORKER_FINALIZE_CALLS = 0xAC
-_WORKER_CALLS = bytes.fromhex("e83f25feff" "e81a27feff")
 _NOP10 = bytes.fromhex("662e0f1f840000000000")  # nopw %cs:0x0(%rax,%rax,1)
 #: SHA-256 of the 0.7.0 Worker's bytes, as shipped and with the two calls replaced by _NOP10
 _WORKER_SHA256 = "b617e7fe9a01a015754830e96d900fbb18d190add9efcdffc9f063165c80c741"
