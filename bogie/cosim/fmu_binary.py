@@ -35,14 +35,14 @@ pythonfmu 0.7.0 ships one prebuilt export library (``libpythonfmu-export.so``, c
    this happens only in ``exit()``, and last: ``exit()`` runs the C++ static destructors in the reverse
    order of their registration, and every extension module that Python loaded registered its own after
    this library. Python's ``Py_Finalize`` then meets extension modules whose C++ statics are already
-   destroyed. scipy's ``_uarray`` (imported by ``scipy.fft``, ``scipy.signal``, ...) is one: its static
+   destroyed. scipy's ``_uarray`` (imported with ``scipy.fft``, which the track FMU uses) is one: its static
    ``py_ref BackendNotImplementedError`` releases its reference to that exception type in its destructor
    (without the GIL, and without clearing the pointer), and the module's ``m_free`` (``globals_free``),
    called by ``Py_Finalize``'s garbage collection, releases it a second time. The type is freed while the
    module still refers to it, and the collection goes on through freed memory (valgrind: invalid read in
    ``free_keys_object`` of a block freed by ``globals_free``; gdb: the type's reference count falls from
    8 to 7 between ``exit()`` and ``Py_FinalizeEx`` with no Python code run); the host segfaults at exit,
-   in ``unlink_chunk``, in about one run of five. No finalisation ordering inside ``exit()`` can be right
+   in ``unlink_chunk``, in about one run of ten (15 of 150). No finalisation ordering inside ``exit()`` can be right
    for every extension module, and a process that exits needs none: :func:`patch_linux_binary` removes the
    two calls ``PyEval_RestoreThread(mainPyThread); Py_Finalize();`` from the worker (ten bytes become one
    ten-byte ``nop``), so the interpreter stays initialised, idle and without the GIL taken, until the
@@ -80,8 +80,8 @@ _ENDBR64 = bytes.fromhex("f30f1efa")
 _RET = b"\xc3"
 #: ``pythonfmu::PyState::Worker()``, the thread function that starts and finalises the interpreter (4.)
 WORKER_SYMBOL = "_ZN9pythonfmu7PyState6WorkerEv"
-_WORKER_SIZE = 0x160  # bytes of pythonfmu 0.7.0's Worker (its .dynsym size)
-#: offset in the Worker of ``call PyEval_RestoreThread@plt; call Py_Finalize@plt`` and their bytes in 0.7.0
+_WORKER_SIZE = 0x160  # bytes of pythonfmu 0.7.0's Worker (its .dynsym st_size)
+#: offset in the Worker of its ``call PyEval_RestoreThread@plt; call Py_Finalize@plt`` (5 bytes each)
 WORKER_FINALIZE_CALLS = 0xAC
 _NOP10 = bytes.fromhex("662e0f1f840000000000")  # nopw %cs:0x0(%rax,%rax,1)
 #: SHA-256 of the 0.7.0 Worker's bytes, as shipped and with the two calls replaced by _NOP10
