@@ -15,12 +15,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from bogie_core.errors import UnknownNameError
+
 __all__ = [
     "Variable", "VEHICLE", "TRACK", "CONTROLLER", "INTERFACES", "LEVER_SLOTS", "BODIES_WITH_FRAMES",
     "JOINT_B_FREE", "JOINT_B_RESTORING", "JOINT_B_LOCKED", "COMMAND_FREE", "COMMAND_LOCK",
     "MODE_CONVENTIONAL", "MODE_PERFECT_STEERING", "MODE_RESTORING", "default_connections", "by_name",
     "interface_table_markdown", "ROUTE_CHOICES", "IRREGULARITY_CHOICES", "PRESET_CHOICES", "CHOICE_NUMBERS",
-    "resolve_choice", "choice_parameters", "FMI_INTEGER_MAX",
+    "resolve_choice", "choice_parameters", "choice_range", "FMI_INTEGER_MAX", "CONTACT_CHOICES", "CONTACT_LINEAR",
+    "CONTACT_NONLINEAR",
 ]
 
 from bogie_core.names import (
@@ -100,6 +103,12 @@ IRREGULARITY_CHOICES = ("none", "thesis", "fra1", "fra2", "fra3", "fra4", "fra5"
 PRESET_CHOICES = ("conventional", "appendix-a", "model-1-set-1", "model-1-set-2", "model-2-set-1", "model-2-set-2")
 #: string parameter -> its Integer choice parameter
 CHOICE_NUMBERS = {"route": "route_number", "irregularities": "irregularities_number", "preset": "preset_number"}
+#: the vehicle's ``contact`` 1, 2, ...: the wheel-rail contact model (vehicle_fmu.contact; issue 12). An Integer
+#: choice without a String twin (a new parameter: numbered from 1 like the others, 0 is not a choice)
+CONTACT_CHOICES = ("linear", "nonlinear")
+CONTACT_LINEAR, CONTACT_NONLINEAR = 1, 2
+#: Integer choice parameters that have no String parameter: name -> its choices
+INTEGER_CHOICES = {"contact": CONTACT_CHOICES}
 
 
 def _choice(string_name, choices, what):
@@ -109,8 +118,16 @@ def _choice(string_name, choices, what):
                     f"0 takes the string parameter {string_name}", 0, tuple(choices))
 
 
+def choice_range(variable: Variable) -> tuple:
+    """(min, max) of an Integer choice parameter: 0 (take the String twin) or 1 (no twin) .. number of choices."""
+    return (1 if variable.name in INTEGER_CHOICES else 0), len(variable.choices)
+
+
 def resolve_choice(values: dict, string_name: str, interface) -> tuple:
     """The chosen name of a choice: the Integer choice parameter when > 0, else the string parameter.
+
+    For an Integer choice without a String twin (:data:`INTEGER_CHOICES`, e.g. ``contact``), ``string_name`` is
+    the Integer parameter itself: its value 1, 2, ... (its start when absent from ``values``) names the choice.
 
     Parameters
     ----------
@@ -126,6 +143,14 @@ def resolve_choice(values: dict, string_name: str, interface) -> tuple:
     (str or None, str or None)
         The chosen name, and a problem message (the name is None then).
     """
+    if string_name in INTEGER_CHOICES:
+        variable = by_name(interface)[string_name]
+        number = values.get(string_name, variable.start)
+        lo, hi = choice_range(variable)
+        listed = ", ".join(f"{k} {n}" for k, n in enumerate(variable.choices, 1))
+        if isinstance(number, bool) or not isinstance(number, int) or not lo <= number <= hi:
+            return None, f"parameter {string_name}: must be an integer {lo}..{hi} ({listed}), got {number!r}"
+        return variable.choices[number - 1], None
     number_name = CHOICE_NUMBERS[string_name]
     number = values.get(number_name, 0)
     if isinstance(number, bool) or not isinstance(number, int):
@@ -142,8 +167,19 @@ def choice_parameters(string_name: str, value: str, interface) -> dict:
     """``{number parameter: k}`` when ``value`` is the k-th named choice, else ``{string_name: value}``.
 
     A system description built with this carries no String parameter for a named choice (fmpy's
-    ``simulate_ssp`` and many importers cannot set Strings); a JSON route stays a string.
+    ``simulate_ssp`` and many importers cannot set Strings); a JSON route stays a string. For an Integer choice
+    without a String twin (``contact``): ``{string_name: k}``.
+
+    Raises
+    ------
+    UnknownNameError
+        ``value`` is not a choice of an Integer choice without a String twin.
     """
+    if string_name in INTEGER_CHOICES:
+        choices = by_name(interface)[string_name].choices
+        if value not in choices:
+            raise UnknownNameError(f"unknown {string_name} {value!r}: use one of {', '.join(choices)}")
+        return {string_name: choices.index(value) + 1}
     number_name = CHOICE_NUMBERS[string_name]
     choices = by_name(interface)[number_name].choices
     if value in choices:
@@ -224,6 +260,17 @@ VEHICLE = tuple(
         _p("divergence_limit", "Real", "m", "|wheelset lateral displacement| beyond which the run stops as unstable",
            0.05),
         _choice("preset", PRESET_CHOICES, "parameter preset"),
+        Variable("contact", "Integer", "parameter", "",
+                 "wheel-rail contact model: 1 linear (the thesis's: conical wheels, linear Kalker creep, no flange), "
+                 "2 nonlinear (conicity rising with the lateral displacement, flange spring beyond the flange "
+                 "clearance, saturating creep; docs/nonlinear-contact.md)", CONTACT_LINEAR, CONTACT_CHOICES),
+        _p("friction", "Real", "1", "wheel-rail friction coefficient mu of the nonlinear contact (creep "
+           "saturation, Nadal limit); > 0", 0.3),
+        _p("contact_overrides", "String", "", "further parameters of the nonlinear contact NAME=VALUE separated by "
+           "';' (SI units): flange_stiffness, flange_angle, conicity_rise, tread_exponent, contact_angle_term (1/0)",
+           ""),
+        _p("contact_substeps", "Integer", "", "internal steps per communication step of the nonlinear contact "
+           "(>= 1; the linear contact takes one exact step)", 1),
     ]
     + [_i(f"curvature_{w}", "1/m", f"track curvature at wheelset {w[1]}") for w in WHEELSETS]
     + [_i("cant_deficiency", "rad", "cant deficiency acting on every body")]
@@ -248,6 +295,19 @@ VEHICLE = tuple(
     + [_o(f"creepage_{w}", "1", f"wheelset {w[1]} resultant creepage") for w in WHEELSETS]
     + [_o(f"flange_margin_{w}", "m", f"wheelset {w[1]} flange clearance minus |lateral displacement|")
        for w in WHEELSETS]
+    + [_o(f"flange_force_{w}", "N", f"wheelset {w[1]} flange force, flange stiffness x (|lateral displacement| - "
+          "flange clearance) beyond the clearance (0 with the linear contact, which has no flange)")
+       for w in WHEELSETS]
+    + [_o(f"flange_contact_{w}", "", f"wheelset {w[1]} beyond its flange clearance: 1 in flange contact, else 0 "
+          "(with the linear contact: 1 where the linear model is outside its validity)", "Integer")
+       for w in WHEELSETS]
+    + [_o(f"lateral_wheel_force_{w}", "N", f"wheelset {w[1]} lateral force Y of its flanging wheel on the rail "
+          "(the larger of the two wheels' outward forces; contact forces of the chosen contact model)")
+       for w in WHEELSETS]
+    + [_o(f"vertical_wheel_force_{w}", "N", f"wheelset {w[1]} vertical force Q of its flanging wheel (the static "
+          "wheel load: the model has no load transfer)") for w in WHEELSETS]
+    + [_o(f"derailment_quotient_{w}", "1", f"wheelset {w[1]} derailment quotient Y/Q of its flanging wheel "
+          "(against the Nadal limit of the flange angle)") for w in WHEELSETS]
     + [_o(f"lever_angle_{s}", "rad", f"angle psi_L of lever {s} relative to its bogie frame") for s in LEVER_SLOTS]
     + [_o(f"jointB_state_{s}", "", f"joint B of lever {s}: 0 free, 1 restoring, 2 locked", "Integer")
        for s in LEVER_SLOTS]

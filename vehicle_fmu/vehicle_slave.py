@@ -1,19 +1,30 @@
-"""FMU ``BogieVehicle``: the VEHICLE contract over :class:`vehicle_fmu.time_domain.VehicleSimulator`.
+"""FMU ``BogieVehicle``: the VEHICLE contract over :class:`vehicle_fmu.nonlinear.NonlinearVehicleSimulator`.
 
-Every step refreshes the cheap outputs a master exchanges or monitors; the rest (strokes, accelerations,
-creepages, pin forces, the coordinates) is computed on the first read after a step.
+The parameter ``contact`` chooses the wheel-rail contact (:mod:`vehicle_fmu.contact_choice`): 1 linear, the
+thesis's model, where the simulator *is* :class:`vehicle_fmu.time_domain.VehicleSimulator` bit for bit; 2
+nonlinear (issue 12). Every step refreshes the cheap outputs a master exchanges or monitors (the flange force and
+flag among them); the rest (strokes, accelerations, creepages, pin forces, the coordinates, the wheel forces Y, Q
+and Y/Q of the chosen contact model) is computed on the first read after a step.
 """
 import numpy as np
 
 from bogie_core.contracts import VEHICLE, resolve_choice
 from bogie_core.errors import ParameterError
-from bogie_core.names import LEVER_SLOTS, VEHICLE_INPUT_SLOPES, VEHICLE_REAL_INPUTS
+from bogie_core.names import LEVER_SLOTS, VEHICLE_INPUT_SLOPES, VEHICLE_REAL_INPUTS, WHEELSETS
 from bogie_core.slave_kit import ContractSlave
 
 
+#: The contact outputs refreshed every step (cheap: from the wheelsets' lateral displacements).
+FLANGE_OUTPUT_NAMES = [f"flange_force_{w}" for w in WHEELSETS] + [f"flange_contact_{w}" for w in WHEELSETS]
+#: The contact outputs computed on the first read after a step (the contact forces at the current state).
+WHEEL_FORCE_OUTPUT_NAMES = ([f"lateral_wheel_force_{w}" for w in WHEELSETS]
+                            + [f"vertical_wheel_force_{w}" for w in WHEELSETS]
+                            + [f"derailment_quotient_{w}" for w in WHEELSETS])
+
+
 class BogieVehicle(ContractSlave):
-    description = ("17-DOF linear lateral model of a bogie vehicle (W. Li's thesis) with the reconfigurable "
-                   "joint B of the steering levers")
+    description = ("17-DOF lateral model of a bogie vehicle (W. Li's thesis) with the reconfigurable joint B of "
+                   "the steering levers; linear (the thesis's) or nonlinear wheel-rail contact")
     interface = VEHICLE
     state_format = "vehicle_fmu-state-1"
 
@@ -27,8 +38,12 @@ class BogieVehicle(ContractSlave):
         self.forces = self.slot(f"restoring_force_{s}" for s in LEVER_SLOTS)
         self.fast, self.full = self.slot(Sim.FAST_OUTPUT_NAMES), self.slot(Sim.OUTPUT_NAMES)
         self.joint_states = [self.vr[f"jointB_state_{s}"] for s in LEVER_SLOTS]
-        self.lazy_outputs(n for n in Sim.OUTPUT_NAMES if n not in Sim.FAST_OUTPUT_NAMES)
+        self.flange_outputs = self.slot(FLANGE_OUTPUT_NAMES)
+        self.wheel_forces = self.slot(WHEEL_FORCE_OUTPUT_NAMES)
+        self.lazy_outputs([n for n in Sim.OUTPUT_NAMES if n not in Sim.FAST_OUTPUT_NAMES] + WHEEL_FORCE_OUTPUT_NAMES)
         self.sim, self.built_from = None, None
+        self.flange_stiffness = 0.0  # of the chosen contact: 0 for the linear one, which has no flange
+        self.flange_clearance = 0.0  # of the vehicle parameters (set up at initialisation)
 
     def preview(self):  # provisional joint-B states, so that a controller initialised first sees them
         from vehicle_fmu.parameters import PRESETS
@@ -40,17 +55,24 @@ class BogieVehicle(ContractSlave):
                 self.values[vr] = int(self.value("initial_joint_b")) if lever is not None else 0
 
     def setup(self):
+        from vehicle_fmu.contact_choice import contact_setting
+        from vehicle_fmu.nonlinear import NonlinearVehicleSimulator
         from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
-        from vehicle_fmu.time_domain import TrackInputs, VehicleSimulator
+        from vehicle_fmu.time_domain import TrackInputs
 
         v = self.value
         overrides = parse_overrides(v("overrides"))
         preset, problem = resolve_choice(self.parameters(), "preset", VEHICLE)  # preset_number > 0 first
         if problem:
             raise ParameterError([problem])
-        self.sim = VehicleSimulator(vehicle_parameters(preset, overrides), v("speed"), v("conicity"),
-                                    initial_joint_b=v("initial_joint_b"), lock_tolerance=v("lock_tolerance"),
-                                    divergence_limit=v("divergence_limit"))
+        contact, substeps = contact_setting(self.parameters())  # every contact problem at once
+        params = vehicle_parameters(preset, overrides)
+        self.sim = NonlinearVehicleSimulator(params, v("speed"), v("conicity"), contact=contact, substeps=substeps,
+                                             initial_joint_b=v("initial_joint_b"),
+                                             lock_tolerance=v("lock_tolerance"),
+                                             divergence_limit=v("divergence_limit"))
+        self.flange_clearance = float(params.flange_clearance)
+        self.flange_stiffness = 0.0 if contact is None else float(contact.flange_stiffness)
         self.built_from = self.parameters()
         self.sim.inputs = TrackInputs.from_vector(np.array(self.track_inputs.read(self.values)))  # outputs at t0
         self._publish(self.start_time)
@@ -69,12 +91,22 @@ class BogieVehicle(ContractSlave):
         self._publish(current_time + step_size)
 
     def _publish(self, t):
-        self.fast.write(self.values, self.sim.fast_output_values())
+        fast = self.sim.fast_output_values()
+        self.fast.write(self.values, fast)
+        # the flange law of vehicle_fmu.contact.WheelsetContact, F = k_f max(|y| - y_f, 0), on the wheelsets'
+        # lateral displacements from the track centre (the first four fast outputs); tests/test_nl_cosim.py
+        # checks it against the simulator's contact_quantities()
+        over = [abs(y) - self.flange_clearance for y in fast[:4]]
+        self.flange_outputs.write(self.values, [self.flange_stiffness * d if d > 0.0 else 0.0 for d in over]
+                                  + [1 if d > 0.0 else 0 for d in over])
         self.values[self.vr["distance"]] = self.value("start_distance") + self.value("speed") * t
         self.mark_stale()
 
     def refresh(self):
         self.full.write(self.values, self.sim.output_values())  # joint-B states as ints
+        f = self.sim.contact_quantities()
+        Y = np.maximum(f.Y_left, f.Y_right)  # the flanging wheel's (the larger outward force)
+        self.wheel_forces.write(self.values, Y.tolist() + [float(f.Q)] * len(WHEELSETS) + (Y / f.Q).tolist())
 
     def physics_state(self):
         return None if self.sim is None else self.sim.get_state()

@@ -60,6 +60,18 @@ def add_commands(sub):
         p.add_argument("--input-hold", choices=("first-order", "zero-order"),
                        help="track inputs linear within a step (the slopes connected; default) or held over it")
         p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), help="master algorithm (default jacobi)")
+        g = p.add_argument_group("contact model (issue 12)")
+        g.add_argument("--contact", choices=("linear", "nonlinear"),
+                       help="the vehicle's wheel-rail contact: linear = the thesis's model (conical wheels, linear "
+                            "Kalker creep, no flange; default, unchanged); nonlinear = rising conicity, flange "
+                            "contact, saturating creep (docs/nonlinear-contact.md). The summary gives the flange "
+                            "contact time, the largest flange force and Y/Q either way")
+        g.add_argument("--friction", type=float, metavar="MU",
+                       help="wheel-rail friction coefficient [-] of the nonlinear contact (default 0.3). --set also "
+                            "takes the nonlinear contact's other parameters: flange_stiffness, flange_angle, "
+                            "conicity_rise, tread_exponent, contact_angle_term (SI; `bogie presets --contact`)")
+        g.add_argument("--contact-substeps", type=int, metavar="N",
+                       help="internal steps of the nonlinear contact per communication step (default 1)")
         p.set_defaults(func=cmd_run if run else cmd_export_ssp)
 
 
@@ -83,7 +95,60 @@ def _ensure_fmus(fmu_dir):
 #: How the CLI names the run options in its messages (:func:`bogie.cosim.scenarios.parameter_problems`).
 OPTION_LABELS = {"speed": "--speed-kmh", "conicity": "--conicity", "preset": "--vehicle", "overrides": "--set",
                  "seed": "--seed", "step_size": "--step-size", "stop_time": "--stop-time",
-                 "output_interval": "--output-interval"}
+                 "output_interval": "--output-interval", "contact": "--contact", "friction": "--friction",
+                 "contact_overrides": "--set", "contact_substeps": "--contact-substeps"}
+
+
+def _split_set(text: str) -> tuple:
+    """(vehicle overrides, contact overrides) of ``--set NAME=VALUE;...``: the items naming a parameter of the
+    nonlinear contact (:data:`vehicle_fmu.contact.CONTACT_PARAMETER_SPECS`) go to the vehicle FMU's
+    ``contact_overrides``, the rest to its ``overrides``."""
+    from vehicle_fmu.contact import CONTACT_PARAMETER_SPECS
+
+    vehicle, contact = [], []
+    for item in text.split(";"):
+        if item.strip():
+            name = item.partition("=")[0].strip()
+            (contact if "=" in item and name in CONTACT_PARAMETER_SPECS else vehicle).append(item.strip())
+    return ";".join(vehicle), ";".join(contact)
+
+
+def _contact_changes(args) -> dict:
+    """The contact options of the command line (none with the default, linear contact).
+
+    Raises
+    ------
+    ParameterError
+        Contact parameters (``--friction``, ``--contact-substeps``, contact items of ``--set``) without
+        ``--contact nonlinear``; ``--friction`` and ``--set friction=...`` both given.
+    """
+    from bogie_core.errors import ParameterError
+
+    contact_set = _split_set(args.set)[1] if args.set else ""
+    names = [item.partition("=")[0].strip() for item in contact_set.split(";") if item]
+    given = names + [flag for flag, v in (("--friction", args.friction), ("--contact-substeps",
+                                                                           args.contact_substeps)) if v is not None]
+    if (args.contact or "linear") == "linear":
+        if given:
+            raise ParameterError(f"{', '.join(given)}: parameter(s) of the nonlinear contact; add --contact nonlinear")
+        return {"contact": "linear"} if args.contact else {}
+    if "friction" in names:
+        if args.friction is not None:
+            raise ParameterError("--friction and --set friction=... both given; keep one")
+        items = [i for i in contact_set.split(";") if i.partition("=")[0].strip() == "friction"]
+        try:
+            friction = float(items[-1].partition("=")[2])
+        except ValueError:
+            raise ParameterError(f"--set: malformed {items[-1]!r}: the value is not a number") from None
+        contact_set = ";".join(i for i in contact_set.split(";") if i.partition("=")[0].strip() != "friction")
+    else:
+        friction = args.friction
+    changes = {"contact": "nonlinear"}
+    for key, value in (("friction", friction), ("contact_substeps", args.contact_substeps),
+                       ("contact_overrides", contact_set or None)):
+        if value is not None:
+            changes[key] = value
+    return changes
 
 
 def _changes(args) -> dict:
@@ -91,8 +156,10 @@ def _changes(args) -> dict:
     changes = {}
     if args.vehicle:
         changes["preset"] = args.vehicle
-    if args.set:
-        changes["overrides"] = args.set
+    changes.update(_contact_changes(args))
+    vehicle_set = _split_set(args.set)[0] if args.set else ""
+    if vehicle_set:
+        changes["overrides"] = vehicle_set
     if args.speed_kmh is not None:
         changes["speed"] = args.speed_kmh * KMH
     for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold"):
@@ -217,6 +284,11 @@ def cmd_run(args):
     if "max_abs_lateral_displacement_mm" in summary:
         print(f"max |wheelset lateral displacement| {summary['max_abs_lateral_displacement_mm']:.2f} mm, "
               f"max |attack angle| {summary['max_abs_attack_angle_mrad']:.3f} mrad")
+    if "flange_contact_time_s" in summary:
+        quotient = summary["max_derailment_quotient"]
+        print(f"{summary.get('contact', 'linear')} contact: flange contact {summary['flange_contact_time_s']:.2f} s "
+              f"(any wheelset beyond the flange clearance), max flange force {summary['max_flange_force_kN']:.2f} "
+              f"kN, max Y/Q {'-' if quotient is None else format(quotient, '.3f')}")
     for c in summary.get("mode_changes", []):
         print(f"  t = {c['time_s']:8.3f} s  {c['variable']}: {c['from']} -> {c['to']}")
     print(f"results: {result.csv_path}, {result.summary_path}" + ("" if args.no_plots else f", plots in {out}"))

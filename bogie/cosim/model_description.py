@@ -14,7 +14,7 @@ every FMU declares:
 - ``dependencies=""`` on every output: no output of these co-simulation slaves depends directly on an input;
   they change only in ``fmi2DoStep`` (a value set at a communication point acts over the next step), which
   ``tests/test_exchange.py`` checks;
-- ``min``/``max`` on the Integer choice parameters (``route_number``...);
+- ``min``/``max`` on the Integer choice parameters (``route_number``... from 0, the vehicle's ``contact`` from 1);
 - ``DefaultExperiment`` with the default scenario's start, stop time and step size.
 
 :func:`finish_fmu` applies it to a built ``.fmu`` together with the binary fixes of
@@ -32,6 +32,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from bogie_core.contracts import choice_range
 from bogie_core.errors import ModelError
 
 __all__ = ["BASE_UNITS", "DISPLAY_UNITS", "complete_model_description", "documentation_html", "entry_module",
@@ -126,8 +127,9 @@ def complete_model_description(xml: bytes, variables, experiment=None) -> bytes:
         if v.type == "Real" and v.unit:
             typed.set("unit", v.unit)
         if v.choices:
-            typed.set("min", "0")
-            typed.set("max", str(len(v.choices)))
+            lo, hi = choice_range(v)
+            typed.set("min", str(lo))
+            typed.set("max", str(hi))
         if v.causality == "output":
             sv.set("initial", "calculated")
             typed.attrib.pop("start", None)

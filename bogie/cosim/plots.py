@@ -18,11 +18,38 @@ def read_results(csv_path) -> dict:
 
 
 #: The files :func:`plot_run` writes (a rerun with ``--overwrite`` removes them first).
-PLOT_FILES = ("wheelsets.png", "attack_angles.png", "levers.png", "accelerations.png")
+PLOT_FILES = ("wheelsets.png", "attack_angles.png", "levers.png", "accelerations.png", "flange.png")
+
+
+def flange_contact_intervals(d: dict) -> list:
+    """The (start, end) positions of the runs of rows with any wheelset in flange contact, in the plots' abscissa
+    (distance when recorded, else time); ``[]`` without the ``vehicle.flange_contact_w*`` columns.
+
+    A row starts or continues an interval when any ``flange_contact`` column is nonzero; the interval ends at
+    the next row without contact (or at the last row).
+    """
+    flags = [d[k] for k in sorted(d) if k.startswith("vehicle.flange_contact_")]
+    if not flags or not len(flags[0]):
+        return []
+    x = d.get("vehicle.distance", d["time"])
+    on = np.any(np.array(flags) != 0, axis=0)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], on.astype(int), [0]))))
+    starts, ends = edges[0::2], edges[1::2]  # ends: the first row after each run
+    return [(float(x[a]), float(x[min(b, len(x) - 1)])) for a, b in zip(starts, ends)]
+
+
+def _shade_flange_contact(ax, intervals):
+    for k, (a, b) in enumerate(intervals):
+        ax.axvspan(a, b, color="orange", alpha=0.3, lw=0, label="flange contact (any wheelset)" if k == 0 else None)
 
 
 def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
-    """Write wheelsets.png, attack_angles.png, levers.png and accelerations.png; returns their paths."""
+    """Write wheelsets.png, attack_angles.png, levers.png, accelerations.png and flange.png; returns their paths.
+
+    The intervals with any wheelset in flange contact (the ``flange_contact_w*`` outputs) are shaded on the
+    wheelset, attack-angle and flange plots; flange.png shows the flange forces [kN] and the derailment
+    quotients Y/Q of the wheelsets (a run without those outputs writes it with what it has).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,7 +68,11 @@ def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
         plt.close(fig)
         paths.append(p)
 
+    if "vehicle.flange_margin_w1" in d and len(d["time"]):  # the vehicle's own clearance (its --set included)
+        flange_clearance = float(d["vehicle.flange_margin_w1"][0] + abs(d["vehicle.lateral_displacement_w1"][0]))
+    contact = flange_contact_intervals(d)
     fig, ax = plt.subplots(figsize=(10, 4))
+    _shade_flange_contact(ax, contact)
     for i in range(1, 5):
         key = f"vehicle.lateral_displacement_w{i}"
         if key in d:
@@ -54,6 +85,7 @@ def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
     save(fig, "wheelsets.png")
 
     fig, ax = plt.subplots(figsize=(10, 4))
+    _shade_flange_contact(ax, contact)
     for i in range(1, 5):
         key = f"vehicle.attack_angle_w{i}"
         if key in d:
@@ -85,4 +117,21 @@ def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
     ax.set_xlabel(xlabel), ax.set_ylabel("carbody lateral acceleration [m/s^2]"), ax.grid(True)
     ax.legend(fontsize=8)
     save(fig, "accelerations.png")
+
+    fig, (ax, axq) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for a in (ax, axq):
+        _shade_flange_contact(a, contact)
+    for i in range(1, 5):
+        key = f"vehicle.flange_force_w{i}"
+        if key in d:
+            ax.plot(x, d[key] / 1e3, lw=0.8, label=f"wheelset {i}")
+        key = f"vehicle.derailment_quotient_w{i}"
+        if key in d:
+            axq.plot(x, d[key], lw=0.8, label=f"wheelset {i}")
+    ax.set_ylabel("flange force [kN]"), ax.grid(True)
+    axq.set_xlabel(xlabel), axq.set_ylabel("derailment quotient Y/Q [-]"), axq.grid(True)
+    for a in (ax, axq):
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8, ncol=5)
+    save(fig, "flange.png")
     return paths

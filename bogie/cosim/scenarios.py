@@ -31,9 +31,9 @@ from pathlib import Path
 from bogie.cosim.build import DEFAULT_DEST
 from bogie.cosim.master import Master
 from bogie.cosim.system import Component, Connection, SystemDescription, component_interfaces
-from bogie.units import KMH, MM, MRAD
+from bogie.units import KMH, KN, MM, MRAD
 from bogie_core.contracts import TRACK, VEHICLE, by_name, choice_parameters, default_connections, resolve_choice
-from bogie_core.contracts import FMI_INTEGER_MAX
+from bogie_core.contracts import CONTACT_CHOICES, FMI_INTEGER_MAX
 from bogie_core.errors import BogieError, ParameterError, RouteError, SystemDescriptionError
 from bogie_core.names import BOGIES, JOINT_B_LOCKED, LEVER_SLOTS, SLOPE_PREFIX, WHEELSETS
 from track_fmu.routes import parse_route
@@ -76,7 +76,8 @@ def vehicle_geometry(preset: str, overrides: str = "") -> dict:
 def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irregularities="fra6", seed=1,
                     speed=DEFAULT_SPEED, conicity=0.2, preset="model-2-set-2", overrides="", controller="curve-detection",
                     start_distance=20.0, stop_time=None, step_size=DEFAULT_STEP_SIZE, algorithm="jacobi",
-                    input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, track_extra=None, vehicle_extra=None,
+                    input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, contact="linear", friction=None,
+                    contact_overrides="", contact_substeps=None, track_extra=None, vehicle_extra=None,
                     controller_extra=None):
     """A track + vehicle + controller system with the contract's standard connections.
 
@@ -96,17 +97,33 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     input_hold : {"first-order", "zero-order"}
         "first-order" connects the track's slope outputs to the vehicle (inputs linear within a step),
         "zero-order" leaves them unconnected (inputs held over a step).
+    contact : {"linear", "nonlinear"}
+        The vehicle's wheel-rail contact model (its parameter ``contact``; issue 12). "linear" sets no parameter:
+        the system is exactly the one of before the choice existed.
+    friction : float, optional
+        Friction coefficient [-] of the nonlinear contact (default: the FMU's, 0.3).
+    contact_overrides : str
+        ``NAME=VALUE;...`` of the nonlinear contact's other parameters (SI units).
+    contact_substeps : int, optional
+        Internal steps of the nonlinear contact per communication step (default: the FMU's, 1).
 
     Raises
     ------
     ParameterError
-        An unknown ``input_hold``.
+        An unknown ``input_hold`` or ``contact``.
     SystemDescriptionError
         A bad route (for the default stop time), or ``track_extra`` giving the track another geometry than the
         vehicle's (see :func:`geometry_problems`).
     """
     if input_hold not in INPUT_HOLDS:
         raise ParameterError([f"input_hold must be one of {', '.join(INPUT_HOLDS)}, got {input_hold!r}"])
+    if contact not in CONTACT_CHOICES:
+        raise ParameterError([f"contact must be one of {', '.join(CONTACT_CHOICES)}, got {contact!r}"])
+    contact_values = {} if contact == "linear" else choice_parameters("contact", contact, VEHICLE)
+    for key, value in (("friction", friction), ("contact_substeps", contact_substeps),
+                       ("contact_overrides", contact_overrides or None)):
+        if value is not None:
+            contact_values[key] = value
     fmu_dir = Path(fmu_dir)
     if stop_time is None:
         try:
@@ -129,7 +146,7 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
         **choice_parameters("preset", preset, VEHICLE), **({"overrides": overrides} if overrides else {}),
         "speed": speed, "conicity": conicity, "start_distance": start_distance, "initial_joint_b": initial_joint_b,
-        **(vehicle_extra or {})}, "vehicle")
+        **contact_values, **(vehicle_extra or {})}, "vehicle")
     ctrl = Component("controller", str(ctrl_path), dict(controller_extra or {}), "controller")
     conns = [Connection(*c) for c in default_connections()
              if input_hold == "first-order" or not c[3].startswith(SLOPE_PREFIX)]
@@ -146,7 +163,10 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
 #: :func:`run_system` share (the vehicle's own parameters are checked by :func:`vehicle_fmu.parameters.
 #: vehicle_parameters`, the plausibility of speed and conicity by :data:`bogie.analysis.limits.LIMITS`).
 RUN_OPTIONS = {"speed": "m/s", "conicity": "1", "preset": "", "overrides": "", "seed": "1",
-               "step_size": "s", "stop_time": "s", "output_interval": "s"}
+               "step_size": "s", "stop_time": "s", "output_interval": "s", "contact": "", "friction": "1",
+               "contact_overrides": "", "contact_substeps": "1"}
+#: the vehicle parameters of the contact model (checked by :func:`vehicle_fmu.contact_choice.contact_setting`)
+CONTACT_OPTIONS = ("contact", "friction", "contact_overrides", "contact_substeps")
 
 
 def parameter_problems(values: dict, labels: dict | None = None, start_time: float = 0.0) -> list:
@@ -156,8 +176,10 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
     ----------
     values : dict
         Some of :data:`RUN_OPTIONS`: ``speed`` [m/s], ``conicity`` [1], ``preset`` and ``overrides`` (the
-        vehicle's, as the FMU takes them), ``seed``, ``step_size``, ``stop_time``, ``output_interval`` [s].
-        Missing or None entries are not checked.
+        vehicle's, as the FMU takes them), ``seed``, ``step_size``, ``stop_time``, ``output_interval`` [s],
+        the contact model's ``contact`` (a name, linear or nonlinear, or the FMU's number), ``friction``,
+        ``contact_overrides`` and ``contact_substeps`` (as the FMU takes them). Missing or None entries are not
+        checked.
     labels : dict, optional
         How to name each option in the messages (the CLI gives ``--speed-kmh``...).
     start_time : float
@@ -217,6 +239,7 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
         problems.extend(p.replace("step_size:", f"{label('step_size')}:")
                         .replace("stop_time:", f"{label('stop_time')}:")
                         for p in step_grid_problems(start_time, stop, step))
+    problems.extend(_contact_problems(values, label))
     interval = number("output_interval")
     if interval is not None and step is not None:
         n = interval / step
@@ -224,6 +247,26 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
             problems.append(f"{label('output_interval')} = {interval!r} s must be a whole number of steps of "
                             f"{step!r} s (the rows are written every n-th step)")
     return problems
+
+
+def _contact_problems(values, label) -> list:
+    """The problems of the contact options among ``values`` (as the vehicle FMU would refuse them)."""
+    from vehicle_fmu.contact_choice import contact_parameter_problems
+
+    given = {k: values[k] for k in CONTACT_OPTIONS if values.get(k) is not None}
+    if not given:
+        return []
+    if isinstance(given.get("contact"), str):
+        if given["contact"] not in CONTACT_CHOICES:
+            return [f"{label('contact')} must be one of {', '.join(CONTACT_CHOICES)}, got {given['contact']!r}"]
+        given["contact"] = choice_parameters("contact", given["contact"], VEHICLE)["contact"]
+    out = []
+    for p in contact_parameter_problems(given):
+        for name in CONTACT_OPTIONS:
+            if p.startswith(f"parameter {name}:") and label(name) != name:
+                p = f"{label(name)}:{p[len(f'parameter {name}:'):]}"
+        out.append(p)
+    return out
 
 
 def seed_problems(seed, label="seed") -> list:
@@ -243,6 +286,8 @@ def system_parameter_problems(system, interfaces=None) -> list:
         if interface not in ("vehicle", "track"):
             continue
         values = {k: c.parameters[k] for k in ("speed", "conicity", "overrides", "seed") if k in c.parameters}
+        if interface == "vehicle":
+            values.update({k: c.parameters[k] for k in CONTACT_OPTIONS if k in c.parameters})
         if interface == "vehicle" and ("preset" in c.parameters or "preset_number" in c.parameters):
             start = {name: by_name(VEHICLE)[name].start for name in ("preset", "preset_number", "overrides")}
             preset, problem = resolve_choice({**start, **c.parameters}, "preset", VEHICLE)
@@ -326,9 +371,11 @@ def geometry_problems(system, interfaces=None) -> list:
 
 def vehicle_monitor(system, interfaces) -> list:
     """The variables a run of ``system`` follows every step: per vehicle the wheelset displacements, attack
-    angles and joint-B states, per controller the bogie modes."""
+    angles, joint-B states, flange contact flags, flange forces and derailment quotients (a vehicle FMU without
+    the contact outputs is followed without them), per controller the bogie modes."""
     names = {"vehicle": [f"lateral_displacement_{w}" for w in WHEELSETS] + [f"attack_angle_{w}" for w in WHEELSETS]
-             + [f"jointB_state_{s}" for s in LEVER_SLOTS],
+             + [f"jointB_state_{s}" for s in LEVER_SLOTS] + [f"flange_contact_{w}" for w in WHEELSETS]
+             + [f"flange_force_{w}" for w in WHEELSETS] + [f"derailment_quotient_{w}" for w in WHEELSETS],
              "controller": [f"mode_{b}" for b in BOGIES]}
     return [f"{c.name}.{n}" for c in system.components for n in names.get(interfaces.get(c.name), ())]
 
@@ -336,12 +383,24 @@ def vehicle_monitor(system, interfaces) -> list:
 def vehicle_summary(summary: dict, interfaces: dict) -> dict:
     """The per-vehicle entries of a run's summary, from the master's ``max_abs`` and ``changes``.
 
+    Parameters
+    ----------
+    summary : dict
+        The master's summary: ``max_abs``, ``changes`` and, for the flange-contact time, ``start_time_s`` and
+        ``simulated_time_s``.
+    interfaces : dict
+        Component name -> interface name.
+
     Returns
     -------
     dict
         ``max_abs_lateral_displacement_mm`` and ``max_abs_attack_angle_mrad`` (the largest over every vehicle's
         wheelsets) when a vehicle was monitored, ``mode_changes`` (controllers' ``mode_*``) and
-        ``joint_b_changes`` (vehicles' ``jointB_state_*``), each a list of {time_s, variable, from, to}.
+        ``joint_b_changes`` (vehicles' ``jointB_state_*``), each a list of {time_s, variable, from, to}; with the
+        vehicles' contact outputs (issue 12) ``flange_contact_time_s`` (:func:`flange_contact_time`),
+        ``max_flange_force_kN`` and ``max_derailment_quotient`` (the largest of any wheelset at any communication
+        point; with the linear contact the flange force is 0 and the flag marks where the linear model is
+        beyond its flange clearance).
     """
     def belongs(entry, interface, prefix):  # "component.variable" of a component with that interface
         component, _, variable = entry.partition(".")
@@ -355,7 +414,61 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
         peaks = [v for k, v in mx.items() if belongs(k, "vehicle", prefix)]
         if peaks:
             out[key] = max(peaks) / unit
+    flags = sorted({k for k in mx if belongs(k, "vehicle", "flange_force_")})
+    if flags:
+        flag_names = {k.replace(".flange_force_", ".flange_contact_") for k in flags}
+        start = summary.get("start_time_s", 0.0)
+        out["flange_contact_time_s"] = flange_contact_time(
+            [c for c in changes if c["variable"] in flag_names], start, start + summary.get("simulated_time_s", 0.0))
+        out["max_flange_force_kN"] = max(mx[k] for k in flags) / KN
+        quotients = [v for k, v in mx.items() if belongs(k, "vehicle", "derailment_quotient_")]
+        out["max_derailment_quotient"] = max(quotients) if quotients else None
     return out
+
+
+def flange_contact_time(changes, start_time: float, end_time: float) -> float:
+    """Time [s] with any of the flags of ``changes`` nonzero, from their changes (the master's monitor).
+
+    Parameters
+    ----------
+    changes : list of dict
+        {time_s, variable, from, to} of the flange-contact flags, in time order: a flag is nonzero from the
+        communication point where it changes to nonzero until the one where it changes back (or ``end_time``);
+        a flag whose first change is from nonzero was nonzero from ``start_time``.
+    start_time, end_time : float
+        The run's start and the time of its last communication point [s].
+
+    Returns
+    -------
+    float
+        The length of the union of those intervals [s]: the number of communication points with a wheelset in
+        flange contact times the step (the last point excepted).
+    """
+    state, events = {}, []
+    for c in changes:
+        var = c["variable"]
+        if var not in state:
+            state[var] = c["from"] != 0
+            if state[var]:
+                events.append((start_time, var, True))
+        on = c["to"] != 0
+        if on != state[var]:
+            events.append((c["time_s"], var, on))
+            state[var] = on
+    total, active, since = 0.0, set(), None
+    for t, var, on in sorted(events, key=lambda e: e[0]):
+        if on:
+            if not active:
+                since = t
+            active.add(var)
+        else:
+            active.discard(var)
+            if not active and since is not None:
+                total += t - since
+                since = None
+    if active and since is not None:
+        total += end_time - since
+    return round(total, 9)
 
 
 def input_hold(system) -> str:
@@ -389,6 +502,23 @@ def run_system(system, out_dir, **master_options):
     if problems:
         raise SystemDescriptionError(problems, f"system {system.name!r}")
     hold = input_hold(system)
+    contact = contact_models(system, interfaces)
     return Master(system, out_dir, monitor=vehicle_monitor(system, interfaces),
-                  summarise=lambda summary: {**vehicle_summary(summary, interfaces), "input_hold": hold},
+                  summarise=lambda summary: {**vehicle_summary(summary, interfaces), "input_hold": hold,
+                                             **({"contact": contact} if contact is not None else {})},
                   **master_options).run()
+
+
+def contact_models(system, interfaces=None):
+    """The contact model (linear, nonlinear) of the vehicles of ``system``: one name when they share it, else
+    {component: name}; None without a vehicle."""
+    interfaces = component_interfaces(system) if interfaces is None else interfaces
+    models = {}
+    for c in system.components:
+        if interfaces.get(c.name) == "vehicle":
+            name, problem = resolve_choice(c.parameters, "contact", VEHICLE)
+            models[c.name] = problem or name
+    if not models:
+        return None
+    names = set(models.values())
+    return names.pop() if len(names) == 1 else models
