@@ -150,11 +150,10 @@ def test_contact_axis_runs_both_models_and_other_ids_are_unchanged():
 
 
 @pytest.mark.parametrize("spec, message", [
-    ({"analysis": "cosim", "axes": {"contact": ["linear", "nonlinear"]}},
-     "axis contact: the contact model is a choice of the critical-speed and curving analyses, not of cosim "
-     "(the vehicle FMU and the co-simulation have no contact-model choice yet)"),
+    ({"analysis": "cosim", "axes": {"contact": ["linear", "non-linear"]}},
+     "axis contact: contact must be one of linear, nonlinear, got 'non-linear'"),
     ({"analysis": "ride", "set": {"contact": "nonlinear"}, "axes": {"speed_kmh": [100.0]}},
-     "set contact: the contact model is a choice of the critical-speed and curving analyses, not of ride"),
+     "set contact: the contact model is a choice of the critical-speed, curving and cosim analyses, not of ride"),
     ({"analysis": "curving", "axes": {"contact": ["linear", "nonlinar"]}},
      "axis contact: contact must be one of linear, nonlinear, got 'nonlinar'"),
 ])

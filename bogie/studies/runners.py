@@ -162,7 +162,7 @@ def _run_cosim(spec, inputs, opts, bundle):
                               stop_time=opts["stop_time"], start_distance=opts["start_distance"],
                               step_size=float(inp["step_size"]), route=opts["route"],
                               irregularities=opts["irregularities"], algorithm=inp["algorithm"],
-                              input_hold=inp["input_hold"])
+                              input_hold=inp["input_hold"], contact=inputs.get("contact", "linear"))
     out_dir = Path(tempfile.mkdtemp(prefix="bogie_sweep_case_"))
     error = None
     try:
@@ -181,6 +181,9 @@ def _run_cosim(spec, inputs, opts, bundle):
            "mode_changes": len(changes), "joint_b_changes": len(summary.get("joint_b_changes", [])),
            "first_mode_change_s": min((c["time_s"] for c in changes), default=None),
            "real_time_factor": summary.get("real_time_factor")}
+    if "contact" in inputs:  # the columns of a study with the contact choice
+        out.update({k: summary.get(k) for k in ("flange_contact_time_s", "max_flange_force_kN",
+                                                "max_derailment_quotient")})
     if error:
         out["error"] = error
     return out

@@ -77,14 +77,14 @@ CHOICES = {
     "joint_b": "joint B of every steering lever: free (perfect steering) or locked (conventional form)",
     "locked_form": "reading of the locked form (axis only, with joint_b = locked): levers (the explicit levers "
                    "held, as the FMU; default) or thesis (one k_spsi = k_ppsi/alpha a bogie, Sec. 7.2)",
-    "contact": "wheel-rail contact model (an axis or a [set] value; critical-speed and curving only): linear (the "
+    "contact": "wheel-rail contact model (an axis or a [set] value; critical-speed, curving and cosim): linear (the "
                "thesis's, the default) or nonlinear (rising conicity, flange contact, saturating creep; "
                "docs/nonlinear-contact.md)",
 }
 #: Values of the ``contact`` choice; a study without it runs the linear model and keeps its case ids.
 CONTACT_MODELS = ("linear", "nonlinear")
-#: Analyses that take the ``contact`` choice (the vehicle FMU has no contact choice yet: not cosim).
-CONTACT_ANALYSES = ("critical-speed", "curving")
+#: Analyses that take the ``contact`` choice (cosim: the vehicle FMU's parameter ``contact``).
+CONTACT_ANALYSES = ("critical-speed", "curving", "cosim")
 
 
 @dataclass(frozen=True)
@@ -185,6 +185,12 @@ _CONTACT_FIGURES = {
     "curving": [Figure("max_flange_force_kN", "float", "kN", "nonlinear cases: largest flange force"),
                 Figure("max_derailment_quotient", "float", "-", "nonlinear cases: largest Y/Q of a wheelset"),
                 Figure("nadal_limit", "float", "-", "nonlinear cases: Nadal's limit of Y/Q")],
+    # the vehicle FMU reports these with either contact model (linear: no flange force; the flag marks where
+    # the linear model is beyond its flange clearance)
+    "cosim": [Figure("flange_contact_time_s", "float", "s", "time with any wheelset beyond the flange clearance"),
+              Figure("max_flange_force_kN", "float", "kN", "largest flange force of a wheelset (0 with linear "
+                     "contact)"),
+              Figure("max_derailment_quotient", "float", "-", "largest Y/Q of a wheelset")],
 }
 
 _FIGURES = {"critical-speed": _cs_figures, "ride": _ride_figures, "curving": _curving_figures,
@@ -503,10 +509,9 @@ def _validate(data, base_dir=None):
         if nm in vehicle or nm in inputs:
             return True
         if nm == "contact" and analysis is not None and aname not in CONTACT_ANALYSES:
-            why = (" (the vehicle FMU and the co-simulation have no contact-model choice yet)" if aname == "cosim"
-                   else " (a frequency-domain analysis of the linear model)")
-            problems.append(f"{where}: the contact model is a choice of the {' and '.join(CONTACT_ANALYSES)} "
-                            f"analyses, not of {aname}{why}")
+            why = " (a frequency-domain analysis of the linear model)"
+            problems.append(f"{where}: the contact model is a choice of the {', '.join(CONTACT_ANALYSES[:-1])} and "
+                            f"{CONTACT_ANALYSES[-1]} analyses, not of {aname}{why}")
             return False
         if nm in CHOICES:
             if nm in ("joint_b", "locked_form") and analysis is not None and not analysis.joint_b:
