@@ -416,10 +416,10 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
             out[key] = max(peaks) / unit
     flags = sorted({k for k in mx if belongs(k, "vehicle", "flange_force_")})
     if flags:
-        flag_names = {k.replace(".flange_force_", ".flange_contact_") for k in flags}
         start = summary.get("start_time_s", 0.0)
         out["flange_contact_time_s"] = flange_contact_time(
-            [c for c in changes if c["variable"] in flag_names], start, start + summary.get("simulated_time_s", 0.0))
+            [c for c in changes if belongs(c["variable"], "vehicle", "flange_contact_")], start,
+            start + summary.get("simulated_time_s", 0.0))
         out["max_flange_force_kN"] = max(mx[k] for k in flags) / KN
         quotients = [v for k, v in mx.items() if belongs(k, "vehicle", "derailment_quotient_")]
         out["max_derailment_quotient"] = max(quotients) if quotients else None
