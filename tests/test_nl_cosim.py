@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from bogie.cli import main
+from bogie.studies import study_from_dict
 from bogie.cosim.plots import flange_contact_intervals, read_results
 from bogie.cosim.scenarios import (
     default_scenario,
@@ -348,3 +349,35 @@ def test_export_ssp_carries_the_contact_parameters(fmu_dir, tmp_path, capsys):
     res = run_system(system.__class__(**{**system.__dict__, "stop_time": 0.2}), tmp_path / "run",
                      output_interval=0.01, progress=False)
     assert res.summary["status"] == "completed" and res.summary["contact"] == "nonlinear"
+
+
+@pytest.mark.fmi
+def test_cosim_study_contact_axis(fmu_dir, tmp_path):
+    # the studies' contact axis on the co-simulation: each case runs the vehicle FMU with its contact model
+    # and gets the summary's flange columns; the linear case equals a study without the axis
+    from bogie.studies import run_study
+    from bogie.studies.results import read_results as read_table
+    from bogie.studies.results import table_columns
+
+    base = {"analysis": "cosim", "set": {"conicity": 0.1, "controller": "always-locked"},
+            "options": {"stop_time": 1.0, "start_distance": 380.0}}
+    study = study_from_dict({**base, "name": "nl", "axes": {"contact": ["linear", "nonlinear"]}})
+    plain = study_from_dict({**base, "name": "plain", "axes": {"seed": [1]}})
+    assert {"flange_contact_time_s", "max_flange_force_kN", "max_derailment_quotient"} <= {
+        c for c, _ in table_columns(study)}
+    rows = read_table(run_study(study, tmp_path / "nl", executor="serial", progress=False, plots=False,
+                                fmu_dir=fmu_dir).csv_path, study)
+    ref = read_table(run_study(plain, tmp_path / "plain", executor="serial", progress=False, plots=False,
+                               fmu_dir=fmu_dir).csv_path, plain)[0]
+    lin, nl = rows
+    # started centred on the 305 m curve at conicity 0.1, the locked vehicle with the linear contact runs out
+    # beyond the FMU's 0.05 m divergence limit (the case fails with the FMU's message, as without the axis);
+    # with the nonlinear contact the flange holds it within 10 mm (tests above: |y| <= y_f + F / k_f)
+    assert lin["status"] == ref["status"] == "failed" and "unstable vehicle" in lin["error"]
+    for key in ("simulated_time_s", "max_abs_lateral_displacement_mm", "max_abs_attack_angle_mrad", "mode_changes"):
+        assert lin[key] == ref[key], key
+    assert lin["max_abs_lateral_displacement_mm"] > 40.0
+    assert lin["max_flange_force_kN"] == 0.0 and lin["flange_contact_time_s"] > 0.1
+    assert nl["status"] == "completed" and nl["error"] is None
+    assert nl["max_flange_force_kN"] > 10.0 and nl["max_abs_lateral_displacement_mm"] < 10.0
+    assert nl["flange_contact_time_s"] > 0.5
