@@ -522,7 +522,9 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     def contact_quantities(self):
         """Contact forces, flange force and flag, wheel forces Y and Q of every wheelset at the current state
         (:class:`vehicle_fmu.contact.WheelsetContactForces`; the linear contact when ``contact`` is None)."""
-        wc = self.wheelset_contact or linear_contact(self.params, self.conicity)
+        wc = self.wheelset_contact or getattr(self, "_linear_contact", None)
+        if wc is None:  # built once: the vehicle FMU asks at every recorded row (issue 12, co-simulation)
+            wc = self._linear_contact = linear_contact(self.params, self.conicity)
         curvature, alignment = self._wheelset_inputs()
         n = N_DOF
         x = self.x
