@@ -1,6 +1,6 @@
 """Benchmark of the co-simulation loop (issue 9): the default scenario against no-op FMUs, side by side.
 
-Run:  python benchmarks/bench_cosimulation.py [--stop-time T] [--repeat N] [--json FILE] [--no-process]
+Run:  python benchmarks/bench_cosimulation.py [--stop-time T] [--repeat N] [--json FILE] [--no-process] [--contact]
 
 Measured in this one process, interleaved (each configuration once per round, ``--repeat`` rounds, the best
 round of each kept), with the same master loop and the same connections, CSV rows every 10 ms. The no-op FMUs
@@ -18,6 +18,10 @@ clean-up are printed separately as the run's whole wall time).
 
 Targets (issue 9): the default loop >= 50x real time on the 2-core machine when idle, and <= 1.5x the no-op
 run at the same step.
+
+``--contact`` (issue 12) measures instead the default scenario with the linear contact, its no-op twin and the
+same scenario with the vehicle's ``contact = nonlinear``, interleaved: target, a nonlinear co-simulation step
+at most 2x a linear one.
 """
 from __future__ import annotations
 
@@ -67,7 +71,11 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds (default 3; the best is kept)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
     ap.add_argument("--no-process", action="store_true", help="skip the whole `bogie run` process")
+    ap.add_argument("--contact", action="store_true",
+                    help="linear against nonlinear contact (issue 12) instead of the old 1 ms configuration")
     args = ap.parse_args(argv)
+    if args.contact:
+        return contact_benchmark(args)
     tmp = Path(tempfile.mkdtemp(prefix="bogie_bench_"))
     fmus = tmp / "fmus"
     build_fmus(fmus)
@@ -129,6 +137,44 @@ def main(argv=None):
         print(f"  whole `bogie run` process (start-up, FMU loading, run, plots): {wall:.2f} s for "
               f"{summary['simulated_time_s']:.2f} s simulated ({summary['simulated_time_s'] / wall:.1f}x real time); "
               f"its master run {summary['wall_time_s']:.2f} s, its loop {summary['loop_wall_time_s']:.2f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    return result
+
+
+def contact_benchmark(args):
+    """Linear against nonlinear contact, side by side (see the module docstring)."""
+    tmp = Path(tempfile.mkdtemp(prefix="bogie_bench_"))
+    fmus = tmp / "fmus"
+    build_fmus(fmus)
+    noop = build_noop(tmp / "noop")
+    configs = {}
+    for label, changes in (("linear", {}), ("nonlinear", {"contact": "nonlinear"})):
+        system = default_scenario(fmus, **changes)
+        if args.stop_time:
+            system = replace(system, stop_time=args.stop_time)
+        configs[label] = system
+    configs["linear-noop"] = replace(configs["linear"], components=tuple(
+        replace(c, fmu_path=str(noop[c.name]), parameters={}) for c in configs["linear"].components))
+    best = {}
+    for r in range(args.repeat):
+        for label, system in configs.items():
+            m = timed_run(system, tmp / f"out_{label}_{r}")
+            if label not in best or m["loop_s"] < best[label]["loop_s"]:
+                best[label] = m
+    for m in best.values():
+        m["real_time_factor"] = m["simulated_s"] / m["loop_s"]
+        m["us_per_step"] = 1e6 * m["loop_s"] / m["steps"]
+    ratio = best["nonlinear"]["loop_s"] / best["linear"]["loop_s"]
+    result = {"configurations": best, "output_interval_s": OUTPUT_INTERVAL, "repeat": args.repeat,
+              "nonlinear_over_linear": ratio, "targets": {"nonlinear_over_linear_max": 2.0}}
+    print(f"default scenario, linear against nonlinear contact: {best['linear']['simulated_s']:.2f} s simulated; "
+          f"CSV rows every {OUTPUT_INTERVAL:g} s; best of {args.repeat} interleaved rounds")
+    print(f"  {'configuration':<34} {'steps':>7} {'loop [s]':>9} {'us/step':>8} {'x real time':>12}")
+    for label, m in best.items():
+        print(f"  {label:<34} {m['steps']:>7} {m['loop_s']:>9.3f} {m['us_per_step']:>8.1f} "
+              f"{m['real_time_factor']:>12.1f}")
+    print(f"  nonlinear / linear step: {ratio:.2f} (target <= 2)")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
     return result
