@@ -218,7 +218,8 @@ several of these FMUs can still crash at process exit (about one run in five, af
 the default scenario. Outputs are <code>initial="calculated"</code>: read them after
 <code>fmi2ExitInitializationMode</code>. String choices (route, irregularities, preset) also have Integer
 parameters (<code>route_number</code>, <code>irregularities_number</code>, <code>preset_number</code>) for tools
-that cannot set Strings.</p>
+that cannot set Strings; the vehicle's wheel-rail contact model is the Integer parameter <code>contact</code>
+(1 linear, the thesis's; 2 nonlinear, with <code>friction</code> and <code>contact_overrides</code>).</p>
 <h2>Variables</h2>
 <table border="1"><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}
