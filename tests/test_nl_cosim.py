@@ -214,6 +214,7 @@ def test_linear_contact_is_bit_identical_to_the_parameter_unset(fmu_dir, tmp_pat
     assert _peak_y(d) > 0.015  # the linear model runs beyond its 5 mm clearance (the 15.55 mm)
     assert a.summary["contact"] == "linear" and a.summary["max_flange_force_kN"] == 0.0
     assert a.summary["flange_contact_time_s"] > 0  # ... and the summary says so
+    assert a.summary["max_derailment_quotient"] is None  # Y/Q followed only with the nonlinear contact
 
 
 @pytest.mark.fmi
@@ -378,6 +379,7 @@ def test_cosim_study_contact_axis(fmu_dir, tmp_path):
         assert lin[key] == ref[key], key
     assert lin["max_abs_lateral_displacement_mm"] > 40.0
     assert lin["max_flange_force_kN"] == 0.0 and lin["flange_contact_time_s"] > 0.1
+    assert lin["max_derailment_quotient"] is None  # not followed with the linear contact (vehicle_monitor)
     assert nl["status"] == "completed" and nl["error"] is None
     assert nl["max_flange_force_kN"] > 10.0 and nl["max_abs_lateral_displacement_mm"] < 10.0
     assert nl["flange_contact_time_s"] > 0.5

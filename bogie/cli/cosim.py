@@ -288,7 +288,7 @@ def cmd_run(args):
         quotient = summary["max_derailment_quotient"]
         print(f"{summary.get('contact', 'linear')} contact: flange contact {summary['flange_contact_time_s']:.2f} s "
               f"(any wheelset beyond the flange clearance), max flange force {summary['max_flange_force_kN']:.2f} "
-              f"kN, max Y/Q {'-' if quotient is None else format(quotient, '.3f')}")
+              f"kN, " + ("Y/Q not followed (linear contact)" if quotient is None else f"max Y/Q {quotient:.3f}"))
     for c in summary.get("mode_changes", []):
         print(f"  t = {c['time_s']:8.3f} s  {c['variable']}: {c['from']} -> {c['to']}")
     print(f"results: {result.csv_path}, {result.summary_path}" + ("" if args.no_plots else f", plots in {out}"))

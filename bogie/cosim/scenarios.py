@@ -371,13 +371,21 @@ def geometry_problems(system, interfaces=None) -> list:
 
 def vehicle_monitor(system, interfaces) -> list:
     """The variables a run of ``system`` follows every step: per vehicle the wheelset displacements, attack
-    angles, joint-B states, flange contact flags, flange forces and derailment quotients (a vehicle FMU without
-    the contact outputs is followed without them), per controller the bogie modes."""
+    angles, joint-B states, flange contact flags and flange forces, and with the nonlinear contact the
+    derailment quotients (a vehicle FMU without the contact outputs is followed without them), per controller
+    the bogie modes."""
     names = {"vehicle": [f"lateral_displacement_{w}" for w in WHEELSETS] + [f"attack_angle_{w}" for w in WHEELSETS]
              + [f"jointB_state_{s}" for s in LEVER_SLOTS] + [f"flange_contact_{w}" for w in WHEELSETS]
-             + [f"flange_force_{w}" for w in WHEELSETS] + [f"derailment_quotient_{w}" for w in WHEELSETS],
+             + [f"flange_force_{w}" for w in WHEELSETS],
              "controller": [f"mode_{b}" for b in BOGIES]}
-    return [f"{c.name}.{n}" for c in system.components for n in names.get(interfaces.get(c.name), ())]
+    out = [f"{c.name}.{n}" for c in system.components for n in names.get(interfaces.get(c.name), ())]
+    # Y/Q is computed on read (the contact forces at the state): followed every step only with the nonlinear
+    # contact, where it is the derailment criterion; with the linear one (no flange) it would cost a contact
+    # evaluation every step for a figure the linear model cannot support
+    for c in system.components:
+        if interfaces.get(c.name) == "vehicle" and resolve_choice(c.parameters, "contact", VEHICLE)[0] == "nonlinear":
+            out += [f"{c.name}.derailment_quotient_{w}" for w in WHEELSETS]
+    return out
 
 
 def vehicle_summary(summary: dict, interfaces: dict) -> dict:
@@ -399,8 +407,8 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
         ``joint_b_changes`` (vehicles' ``jointB_state_*``), each a list of {time_s, variable, from, to}; with the
         vehicles' contact outputs (issue 12) ``flange_contact_time_s`` (:func:`flange_contact_time`),
         ``max_flange_force_kN`` and ``max_derailment_quotient`` (the largest of any wheelset at any communication
-        point; with the linear contact the flange force is 0 and the flag marks where the linear model is
-        beyond its flange clearance).
+        point; with the linear contact the flange force is 0, the flag marks where the linear model is beyond
+        its flange clearance and Y/Q is not followed: None, see :func:`vehicle_monitor`).
     """
     def belongs(entry, interface, prefix):  # "component.variable" of a component with that interface
         component, _, variable = entry.partition(".")

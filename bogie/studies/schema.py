@@ -190,7 +190,7 @@ _CONTACT_FIGURES = {
     "cosim": [Figure("flange_contact_time_s", "float", "s", "time with any wheelset beyond the flange clearance"),
               Figure("max_flange_force_kN", "float", "kN", "largest flange force of a wheelset (0 with linear "
                      "contact)"),
-              Figure("max_derailment_quotient", "float", "-", "largest Y/Q of a wheelset")],
+              Figure("max_derailment_quotient", "float", "-", "nonlinear cases: largest Y/Q of a wheelset")],
 }
 
 _FIGURES = {"critical-speed": _cs_figures, "ride": _ride_figures, "curving": _curving_figures,
