@@ -23,6 +23,7 @@ Everything is vectorised: each function accepts arrays of any shape (e.g. (4,) f
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from dataclasses import dataclass, fields
@@ -226,6 +227,20 @@ class ContactGeometry:
         """Roll angle of the wheelset on level rails, Delta r(y) / (2 a0) [rad]."""
         return self.rolling_radius_difference(y) / (2.0 * self.half_gauge)
 
+    def terms(self, y: float) -> tuple:
+        """(Delta r, d(Delta r)/dy, tan d_L - tan d_R, d(tan d_L - tan d_R)/dy) at one displacement y [m]
+        [m, -, -, 1/m], as floats: what the time integrator's contact kernel
+        (:meth:`WheelsetContact.correction_terms`) needs per wheelset and step.
+
+        This default evaluates the vectorised methods and takes the slopes by central differences (step
+        1e-7 m); the geometries of this module override it with their closed forms.
+        """
+        e = 1e-7
+        ys = np.array([y, y - e, y + e])
+        dr = self.rolling_radius_difference(ys)
+        dt = self.contact_angle_difference(ys)
+        return float(dr[0]), float(dr[2] - dr[1]) / (2 * e), float(dt[0]), float(dt[2] - dt[1]) / (2 * e)
+
 
 @dataclass(frozen=True)
 class ParametricTread(ContactGeometry):
@@ -324,6 +339,22 @@ class ParametricTread(ContactGeometry):
         ac = np.minimum(np.abs(y), self.flange_clearance)
         return np.sign(y) * (self.exponent * self._c) * ac ** (self.exponent - 1.0)
 
+    def terms(self, y: float) -> tuple:
+        """:meth:`ContactGeometry.terms` in closed form (one branch per side)::
+
+            d(Delta r)/dy = 2 lambda + n c min(|y|, y_f)^(n-1)
+            d(tan d_L - tan d_R)/dy = n (n-1) c |y|^(n-2) for |y| < y_f, 0 beyond (the flange root's cone)
+        """
+        lam, yf, n, c = self.conicity, self.flange_clearance, self.exponent, self._c
+        a = abs(y)
+        on_tread = a < yf
+        ac = a if on_tread else yf
+        p2 = ac ** (n - 2.0)        # ac^(n-2) (1 for n = 2)
+        p1 = p2 * ac                # ac^(n-1)
+        s = -1.0 if y < 0.0 else 1.0
+        return (s * (2.0 * lam * a + c * p1 * ac + (self._root - lam) * (a - ac)), 2.0 * lam + n * c * p1,
+                s * n * c * p1, n * (n - 1.0) * c * p2 if on_tread else 0.0)
+
 
 @dataclass(frozen=True)
 class LinearGeometry(ContactGeometry):
@@ -337,6 +368,9 @@ class LinearGeometry(ContactGeometry):
 
     def contact_angle_difference(self, y):
         return np.zeros_like(np.asarray(y, dtype=float))
+
+    def terms(self, y: float) -> tuple:
+        return 2.0 * self.conicity * y, 2.0 * self.conicity, 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -374,6 +408,12 @@ class TabulatedGeometry(ContactGeometry):
                 problems.append(f"table {name} must have the shape of y {np.shape(y)}")
         if problems:
             raise ParameterError(problems)
+        # the table as floats with each segment's slopes, for the scalar path (terms); the end slopes
+        # continue beyond the table
+        tv = [np.asarray(t, float) for t in (self.delta_r, self.delta_tan)]
+        slopes = [np.diff(t) / np.diff(y) for t in tv]
+        object.__setattr__(self, "_scalar_table", (y.tolist(), tv[0].tolist(), tv[1].tolist(),
+                                                   slopes[0].tolist(), slopes[1].tolist()))
 
     @property
     def conicity(self) -> float:
@@ -393,6 +433,14 @@ class TabulatedGeometry(ContactGeometry):
 
     def contact_angle_difference(self, y):
         return self._interp(self.delta_tan, y)
+
+    def terms(self, y: float) -> tuple:
+        """:meth:`ContactGeometry.terms` from the table: the values interpolated linearly, the slopes those
+        of the segment holding y (the end segments' beyond the table; at a knot, the segment above it)."""
+        ty, dr, dt, sr, st = self._scalar_table
+        j = min(max(bisect.bisect_right(ty, y) - 1, 0), len(ty) - 2)
+        u = y - ty[j]
+        return dr[j] + sr[j] * u, sr[j], dt[j] + st[j] * u, st[j]
 
 
 def _wallis(n: float) -> float:
@@ -573,6 +621,10 @@ class WheelsetContact:
         self.flange = bool(flange)
         self.Q = static_wheel_load(params)
         self._angle_term = bool(contact.contact_angle_term) and not isinstance(geometry, LinearGeometry)
+        # the constants of the scalar kernel (correction_terms), looked up once
+        self._kernel_constants = (float(params.a0), float(params.r0), float(params.f11), float(params.f22),
+                                  float(self.Q), 1.0 / (contact.friction * self.Q), float(contact.flange_stiffness),
+                                  float(params.flange_clearance))
 
     def forces(self, y, psi, ydot, psidot, speed, curvature=0.0) -> WheelsetContactForces:
         """All contact quantities (see :class:`WheelsetContactForces`).
@@ -658,6 +710,100 @@ class WheelsetContact:
         if self.flange:
             lateral = lateral - np.sign(y) * c.flange_stiffness * np.maximum(np.abs(y) - p.flange_clearance, 0.0)
         return lateral, yaw
+
+
+    def correction_terms(self, z, speed, curvature, alignment, conicity, jacobian=True):
+        """dQ = :meth:`correction_forces` of n wheelsets and its analytic Jacobian, on plain floats.
+
+        The time integrator's inner loop (:class:`vehicle_fmu.nonlinear.ImplicitContactStepper`): for a few
+        wheelsets a loop over Python floats costs a fraction of the same arithmetic as numpy calls on
+        (n,) arrays, whose cost is the per-call overhead. Equal to :meth:`correction_forces` to rounding and
+        its Jacobian to the exact derivatives of the same formulas (tested against finite differences).
+
+        With f = (f_x, f_y) = (-f11 xi_x, -f22 xi_y) a wheel's linear Kalker force, beta = |f| / (mu Q) and
+        eps(beta) the Shen-Hedrick-Elkins factor::
+
+            dF_y = 2 f_y (eps - 1) - Q dtan(y) - sign(y) k_f max(|y| - y_f, 0)
+            dM_z = 2 a0 (eps f_x + f11 xi_lin),        xi_lin = lambda y / r0 + a0 psi'/v + a0 kappa
+            d eps / d f = eps'(beta) f / (mu Q |f|)    (0 at f = 0, where the products with f vanish)
+
+        and the chain rule through xi_x = Delta r(y)/(2 r0) + a0 psi'/v + a0 kappa, xi_y = y'/v - psi
+        (geometry slopes from :meth:`ContactGeometry.terms`). Where a kink is met exactly (|y| = y_f,
+        beta = 3) the one-sided derivative of the branch taken is returned.
+
+        Parameters
+        ----------
+        z : sequence of float, length 4 n
+            y [m] (from the local frame, before the alignment is taken off), psi [rad], y' [m/s], psi' [rad/s]
+            of the n wheelsets, in that order (all y first).
+        speed : float
+            v [m/s], > 0.
+        curvature, alignment : sequence of float, length n
+            Track curvature [1/m] and alignment [m] at each wheelset (the contact sees y - alignment).
+        conicity : float
+            lambda of the linear forces taken off [-].
+        jacobian : bool
+            Also return the Jacobian.
+
+        Returns
+        -------
+        dQ : list of float, length 2 n
+            dF_y of each wheelset [N], then dM_z [N*m].
+        J : list of float, length 8 n, or None
+            Per wheelset, d(dF_y)/d(y, psi, y', psi') then d(dM_z)/d(y, psi, y', psi')
+            [N/m, N/rad, N*s/m, N*s/rad; N, N*m/rad, N*s, N*m*s/rad].
+        """
+        a0, r0, f11, f22, Q, inv_mu_q, kf, yf = self._kernel_constants
+        n = len(curvature)
+        inv_v = 1.0 / speed
+        half_r0, lam_r0 = 0.5 / r0, conicity / r0
+        terms = self.geometry.terms
+        angle, saturation, flange = self._angle_term, self.saturation, self.flange
+        two_a0 = 2.0 * a0
+        lin_y, lin_pd = two_a0 * f11 * lam_r0, two_a0 * f11 * a0 * inv_v  # of the linear moment taken off
+        gx_pd = -f11 * a0 * inv_v  # d f_x / d psi'
+        lateral, yaw = [0.0] * n, [0.0] * n
+        J = [] if jacobian else None
+        for w in range(n):
+            y = z[w] - alignment[w]
+            common = a0 * (z[3 * n + w] * inv_v + curvature[w])
+            dr, dr_slope, dt, dt_slope = terms(y)
+            fx = -f11 * (dr * half_r0 + common)
+            fy = -f22 * (z[2 * n + w] * inv_v - z[n + w])
+            if saturation:
+                fr = math.sqrt(fx * fx + fy * fy)
+                beta = fr * inv_mu_q
+                if beta < 3.0:
+                    eps = 1.0 - beta / 3.0 + beta * beta / 27.0
+                    eps_slope = -1.0 / 3.0 + 2.0 * beta / 27.0
+                else:
+                    eps = 1.0 / beta
+                    eps_slope = -1.0 / (beta * beta)
+                D = eps_slope * inv_mu_q / fr if fr > 0.0 else 0.0
+            else:
+                eps, D = 1.0, 0.0
+            lat = 2.0 * fy * (eps - 1.0)
+            kfl = 0.0
+            if angle:
+                lat -= Q * dt
+            if flange:
+                over = abs(y) - yf
+                if over > 0.0:
+                    lat -= kf * over if y > 0.0 else -kf * over
+                    kfl = kf
+            lateral[w] = lat
+            yaw[w] = two_a0 * (eps * fx + f11 * (lam_r0 * y + common))
+            if jacobian:
+                dfx, dfy = D * fx, D * fy
+                l_fx, l_fy = 2.0 * fy * dfx, 2.0 * (eps - 1.0) + 2.0 * fy * dfy   # d dF_y / d f
+                m_fx, m_fy = two_a0 * (eps + fx * dfx), two_a0 * fx * dfy         # d dM_z / d f
+                gx_y = -f11 * dr_slope * half_r0                                   # d f_x / d y
+                lat_y = l_fx * gx_y - kfl
+                if angle:
+                    lat_y -= Q * dt_slope
+                J += (lat_y, l_fy * f22, -l_fy * f22 * inv_v, l_fx * gx_pd,
+                      m_fx * gx_y + lin_y, m_fy * f22, -m_fy * f22 * inv_v, m_fx * gx_pd + lin_pd)
+        return lateral + yaw, J
 
 
 def safety_summary(forces: WheelsetContactForces, contact: ContactParameters, sample_time: float | None = None,

@@ -60,6 +60,8 @@ from .state_space import discretise_foh, force_input_matrix, state_matrix
 from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
 from .topology import N_DOF
 
+_CURVATURE_W, _ALIGNMENT_W = INPUT_VECTOR_SLICES["curvature_w"], INPUT_VECTOR_SLICES["alignment"]
+
 NEWTON_TOLERANCE = 1e-10   # relative residual of the wheelset coordinates at which Newton stops [-]
 NEWTON_MAX_ITERATIONS = 25
 RELINEARISE_TOLERANCE = 0.1  # relative Jacobian change that triggers a new linearisation [-]
@@ -121,15 +123,21 @@ class ContactCorrection:
                          [2 * p.a0 * p.f11 * self.conicity / p.r0, 2 * p.a0 * p.f11, 2 * p.a0 * p.f11 / v,
                           2 * p.a0 ** 2 * p.f11 / v]])
 
+    def evaluate(self, z, curvature, alignment, jacobian=True):
+        """dQ and its analytic Jacobian on plain floats (:meth:`WheelsetContact.correction_terms`).
+
+        ``z`` the 4 n_w wheelset coordinates (all y, then psi, y', psi'), ``curvature`` and ``alignment``
+        n_w floats each. Returns (dQ list of 2 n_w: dF_y then dM_z; Jacobian list of 8 n_w or None).
+        """
+        return self.contact.correction_terms(z, self.speed, curvature, alignment, self.conicity, jacobian)
+
     def value_and_jacobian(self, Z, curvature, alignment):
-        """dQ (2, n_w) and d(dQ)/dZ (2, 4, n_w) (forward differences, one batched evaluation)."""
-        d = self.steps()
+        """dQ (2, n_w) and d(dQ)/dZ (2, 4, n_w) (analytic, :meth:`evaluate`) at Z (4, n_w)."""
+        Z = np.asarray(Z, float)
         nw = Z.shape[1]
-        batch = np.repeat(Z[:, :, None], 5, axis=2)  # (4, n_w, 5): column 0 the point, j+1 perturbs row j
-        batch[np.arange(4), :, np.arange(1, 5)] += d[:, None]
-        F = self(batch, curvature, alignment)  # (2, n_w, 5)
-        J = (F[:, :, 1:] - F[:, :, :1]) / d[None, None, :]  # (2, n_w, 4)
-        return F[:, :, 0], np.transpose(J, (0, 2, 1)).reshape(2, 4, nw)
+        F, J = self.evaluate(Z.reshape(-1).tolist(), np.broadcast_to(curvature, (nw,)).tolist(),
+                             np.broadcast_to(alignment, (nw,)).tolist())
+        return np.array(F).reshape(2, nw), np.array(J).reshape(nw, 2, 4).transpose(1, 2, 0).copy()
 
 
 def _zero_order_hold(A, B, h):
@@ -192,15 +200,27 @@ class ImplicitContactStepper:
         # where the (2, 4, n_w) block Jacobian goes in the full (2 n_w, 4 n_w) one
         i, j, w = np.meshgrid(np.arange(2), np.arange(4), np.arange(nw), indexing="ij")
         self._j_rows, self._j_cols = (i * nw + w).reshape(-1), (j * nw + w).reshape(-1)
-        self._eye = np.eye(4 * nw)
+        # the same places, flat, in the order of the kernel's Jacobian list (wheelset, row, column)
+        w, i, j = np.meshgrid(np.arange(nw), np.arange(2), np.arange(4), indexing="ij")
+        self._j_flat = ((i * nw + w) * (4 * nw) + j * nw + w).reshape(-1)
+        self._getrf, self._getrs = scipy.linalg.get_lapack_funcs(("getrf", "getrs"), (np.zeros((1, 1)),))
         self.J_ref = np.zeros((2, 4, nw))
         self.relinearisations = 0
+        self.last_jacobian = None  # the contact Jacobian of the last step's last Newton iteration (kernel list)
+        self._scale_floor = {}
+        J_full = np.zeros((2 * nw, 4 * nw))  # the Newton iteration's full Jacobian (zeros off the blocks)
+        self._J_buffer = (J_full.reshape(-1), J_full)
         self._discretise()
 
     def _full(self, J):
         out = np.zeros((2 * self.n_wheelsets, 4 * self.n_wheelsets))
         out[self._j_rows, self._j_cols] = J.reshape(-1)
         return out
+
+    def _full_from_kernel(self, J):
+        out = np.zeros(8 * self.n_wheelsets * self.n_wheelsets)
+        out[self._j_flat] = J
+        return out.reshape(2 * self.n_wheelsets, 4 * self.n_wheelsets)
 
     def _discretise(self):
         Jf = self._full(self.J_ref)
@@ -212,15 +232,28 @@ class ImplicitContactStepper:
         self.G_start = G0 - G1   # weight of g[k]
         self.G_end = G1          # weight of g[k+1]
         self.S_G_end = self.G_end[self.z_index]
+        self.S_G_start = self.G_start[self.z_index]
+        self.G_both = np.hstack((self.G_start, self.G_end))  # x[k+1] = x_linear + G_both [g[k]; g[k+1]]
         self._Jref_full = Jf
+        self._relinearised = bool(np.any(self.J_ref))
+        # Newton matrix of the unknown g[k+1] is I - (J - J_ref) S Gamma1: its constant part
+        self._newton_base = np.eye(2 * self.n_wheelsets) + Jf @ self.S_G_end
+
+    def _floor(self, correction):
+        """Scale floors of z (1 mm, 1 mrad and their rates at speed v), per correction (its speed)."""
+        key = id(correction)
+        entry = self._scale_floor.get(key)
+        if entry is None or entry[0] is not correction:
+            entry = (correction, np.repeat(correction.steps() * 1e5, self.n_wheelsets).tolist())
+            self._scale_floor[key] = entry
+        return entry[1]
 
     def step(self, x, u, dQ_start, correction: ContactCorrection, curvature, alignment, dQ_guess=None):
         """Advance x[k] -> x[k+1] with inputs u held; returns (x[k+1], dQ[k+1]).
 
-        Newton's method on r(z) = z - S x_pred - S Gamma1 g(z) with backtracking; the Jacobian (finite
-        differences, one batched evaluation) at each iterate that is not yet converged. It stops when
-        |r| <= :data:`NEWTON_TOLERANCE` times the scale of z (1 mm, 1 mrad and their rates at speed v as
-        floors).
+        Newton's method (see :meth:`complete`) on the 2 n_w end values g[k+1] = dQ[k+1] - J_ref z[k+1] of
+        r(g) = g - dQ(z(g)) + J_ref z(g), z(g) = S x_pred + S Gamma1 g, with the contact's analytic Jacobian
+        (:meth:`ContactCorrection.evaluate`).
 
         Parameters
         ----------
@@ -242,68 +275,99 @@ class ImplicitContactStepper:
         return self.complete(x_linear, x[self.z_index], dQ_start, correction, curvature, alignment, dQ_guess)
 
     def complete(self, x_linear, z_start, dQ_start, correction: ContactCorrection, curvature, alignment,
-                 dQ_guess=None):
+                 dQ_guess=None, curvature_end=None, alignment_end=None):
         """:meth:`step` from the linear part x_linear = Phi x[k] + Gamma_u u[k] computed elsewhere.
 
         z_start are the wheelset coordinates of x[k] (``x[k][z_index]``). Used by
-        :class:`NonlinearVehicleSimulator`, whose linear part is the linear simulator's own step.
+        :class:`NonlinearVehicleSimulator`, whose linear part is the linear simulator's own step, with the
+        track's curvature and alignment at the end of the step (``curvature_end``, ``alignment_end``; default
+        those at its start) for dQ[k+1].
+
+        Newton's method on the 2 n_w end values g = g[k+1] = dQ[k+1] - J_ref z[k+1]: with
+        z(g) = z_pred + S Gamma1 g (z_pred = S (x_linear + (Gamma0 - Gamma1) g[k])) the residual is
+        r(g) = g - dQ(z(g)) + J_ref z(g). Each iteration evaluates dQ and its analytic Jacobian J once
+        (:meth:`ContactCorrection.evaluate`; the first at the guessed g), solves
+        (I - (J - J_ref) S Gamma1) dg = r (8 x 8 for the vehicle; LAPACK getrf/getrs) and stops when the
+        step's change of z, S Gamma1 dg, is at most :data:`LINEAR_UPDATE_TOLERANCE` of the scale of z
+        (|z| with floors of 1 mm, 1 mrad and their rates at speed v): g - dg is then the solution to an
+        error second order in the step (~1e-8 relative), so a step with a good first guess costs one
+        evaluation. A larger step is damped by backtracking on the residual (the flange's kink and the creep
+        saturation can make a full step overshoot); a residual at most :data:`NEWTON_TOLERANCE` of the scale
+        also stops the iteration.
+
+        Returns (x[k+1], dQ[k+1]); the Jacobian of the last iteration is left in :attr:`last_jacobian`.
         """
         nw = self.n_wheelsets
+        relinearised = self._relinearised
         Jr = self._Jref_full
-        x_pred = x_linear + self.G_start @ (dQ_start.reshape(-1) - Jr @ z_start)
-        z_pred = x_pred[self.z_index]
-        guess = dQ_start if dQ_guess is None else dQ_guess
+        g_start = dQ_start.reshape(-1)
+        if relinearised:
+            g_start = g_start - Jr @ z_start
+        z_pred = x_linear[self.z_index] + self.S_G_start @ g_start
+        g = (dQ_start if dQ_guess is None else dQ_guess).reshape(-1)
+        if relinearised:
+            g = g - Jr @ z_pred
         SG = self.S_G_end
-        # first guess: g[k+1] from the guessed dQ with z from the prediction
-        z = z_pred + SG @ (guess.reshape(-1) - Jr @ z_pred)
-        scale = np.abs(z) + np.repeat(correction.steps() * 1e5, nw)
-
-        def residual(z):
-            F = correction(z.reshape(4, nw), curvature, alignment)
-            r = z - z_pred - SG @ (F.reshape(-1) - Jr @ z)
-            return F, r, np.max(np.abs(r) / scale)
-
-        # the Jacobian at the first guess; refreshed at the current iterate for every further Newton step
-        F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
-        r = z - z_pred - SG @ (F.reshape(-1) - Jr @ z)
-        norm = np.max(np.abs(r) / scale)
-        J_at_z = True
+        z = z_pred + SG @ g  # first guess: z from the guessed end value
+        zl = z.tolist()
+        floor = self._floor(correction)
+        scale = [abs(a) + f for a, f in zip(zl, floor)]
+        step_limit = [LINEAR_UPDATE_TOLERANCE * s for s in scale]
+        curvature = curvature if curvature_end is None else curvature_end
+        alignment = alignment if alignment_end is None else alignment_end
+        curvature = curvature.tolist() if isinstance(curvature, np.ndarray) else list(curvature)
+        alignment = alignment.tolist() if isinstance(alignment, np.ndarray) else list(alignment)
+        evaluate = correction.evaluate
+        F, J = evaluate(zl, curvature, alignment)
+        r = g - F
+        if relinearised:
+            r += Jr @ z
+        J_flat, J_full = self._J_buffer
         for _ in range(NEWTON_MAX_ITERATIONS):
-            if norm <= NEWTON_TOLERANCE:
-                break
-            if not J_at_z:
-                F, J = correction.value_and_jacobian(z.reshape(4, nw), curvature, alignment)
-            Jf = self._full(J)
-            dz = np.linalg.solve(self._eye - SG @ (Jf - Jr), r)
-            if np.max(np.abs(dz) / scale) <= LINEAR_UPDATE_TOLERANCE:
-                # a small last step: dQ follows from its Jacobian (the error is second order in dz, see
-                # LINEAR_UPDATE_TOLERANCE), saving an evaluation
+            J_flat[self._j_flat] = J
+            lu, piv, info = self._getrf(self._newton_base - J_full @ SG)
+            if info != 0:
+                raise ModelError(f"the implicit contact step met a singular Newton matrix (h = {self.h:g} s, "
+                                 f"speed {correction.speed:g} m/s); try a smaller step")
+            dg = self._getrs(lu, piv, r)[0]
+            dz = SG @ dg
+            if all(abs(d) <= t for d, t in zip(dz.tolist(), step_limit)):
+                # a small last step: the end value follows from the Jacobian (the error is second order in
+                # dz, see LINEAR_UPDATE_TOLERANCE), saving an evaluation
+                g = g - dg
                 z = z - dz
-                F = F - (Jf @ dz).reshape(F.shape)
+                break
+            norm = max(abs(a) / s for a, s in zip((SG @ r).tolist(), scale))
+            if norm <= NEWTON_TOLERANCE:
+                g = np.array(F) - Jr @ z if relinearised else np.array(F)
                 break
             # backtracking: the flange's kink and the creep saturation can make a full step overshoot
             t = 1.0
             for _ in range(8):
-                z_try = z - t * dz
-                trial = residual(z_try)
-                if trial[2] < norm:
+                z_try, g_try = z - t * dz, g - t * dg
+                F, J = evaluate(z_try.tolist(), curvature, alignment)
+                r = g_try - F
+                if relinearised:
+                    r += Jr @ z_try
+                if max(abs(a) / s for a, s in zip((SG @ r).tolist(), scale)) < norm:
                     break
                 t *= 0.5
-            z = z_try
-            F, r, norm = trial
-            J_at_z = False
+            z, g = z_try, g_try
         else:
             raise ModelError(f"the implicit contact step did not converge in {NEWTON_MAX_ITERATIONS} Newton "
                              f"iterations (h = {self.h:g} s, speed {correction.speed:g} m/s); try a smaller step")
-        x_new = x_pred + self.G_end @ (F.reshape(-1) - Jr @ z)
+        x_new = x_linear + self.G_both @ np.concatenate((g_start, g))
+        self.last_jacobian = J
+        dQ_end = g + Jr @ z if relinearised else g
         if self.relinearise_tolerance is not None:
             # J of the last Newton step (within one Newton step of the solution): enough for a 10 % test
+            Jb = np.array(J).reshape(nw, 2, 4).transpose(1, 2, 0)
             s = correction.jacobian_scales()[:, :, None]
-            if np.max(np.abs(J - self.J_ref) / s) > self.relinearise_tolerance:
-                self.J_ref = J.copy()
+            if np.max(np.abs(Jb - self.J_ref) / s) > self.relinearise_tolerance:
+                self.J_ref = Jb.copy()
                 self.relinearisations += 1
                 self._discretise()
-        return x_new, F
+        return x_new, dQ_end.reshape(2, nw)
 
 
 class NonlinearVehicleIntegrator:
@@ -467,8 +531,12 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
         self._steppers = {}
         self._dQ = np.zeros((2, 4))
+        # what the last step's end value dQ[k+1] was evaluated at (see _start_value); None: not reusable
+        self._dQ_x = self._dQ_inputs = self._dQ_jacobian = self._dQ_previous = None
+        self.contact_evaluations_saved = 0  # steps whose dQ[k] came from the last step (diagnostics)
         # state rates per unit (F_y w1..w4, M_z w1..w4): the same in every joint-B configuration
         self._contact_input = force_input_matrix(self.model)[:, np.r_[0:8:2, 1:8:2]]
+        self._reuse_floor = (1e-3, 1e-3 * self.speed / params.a0)  # scale floors of y [m] and psi' [rad/s]
 
     def _stepper(self, cfg, h):
         # one stepper per configuration object of the linear simulator's cache (which keeps them alive)
@@ -493,22 +561,67 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         for _ in range(self.substeps):
             self._contact_step(hs)
 
+    def _start_value(self, z_start, inputs):
+        """dQ[k] at the state x[k] and the inputs of this step (curvature w1..w4, alignment w1..w4, floats).
+
+        The last step's end value dQ[k+1] was evaluated at this very state, with the inputs at the end of
+        that step (u + h slopes): with first-order-hold inputs these are this step's inputs to rounding, and
+        it is reused. When the inputs differ (zero-order hold along a route, a host that changed them), it is
+        carried over by its Jacobian (alignment enters as y - alignment, curvature as a0 kappa beside
+        a0 psi'/v) if every change is at most :data:`LINEAR_UPDATE_TOLERANCE` of the scale of y (|y|, at
+        least 1 mm) and of v kappa against psi' (|psi'|, at least 1 mrad v / a0): the error is second order
+        in the change, as the Newton iteration's own last update. Otherwise dQ[k] is evaluated.
+        """
+        if self._dQ_x is self.x and self._dQ_inputs is not None:
+            old = self._dQ_inputs
+            if inputs == old:
+                self.contact_evaluations_saved += 1
+                return self._dQ
+            J, v, tol = self._dQ_jacobian, self.speed, LINEAR_UPDATE_TOLERANCE
+            fy, fpd = self._reuse_floor
+            z = z_start.tolist()
+            delta = [0.0] * 8
+            small = True
+            for w in range(4):
+                d_kappa, d_align = inputs[w] - old[w], inputs[4 + w] - old[4 + w]
+                if (abs(d_align) > tol * (abs(z[w]) + fy)
+                        or abs(v * d_kappa) > tol * (abs(z[12 + w]) + fpd)):
+                    small = False
+                    break
+                for i in (0, 1):  # dF_y, dM_z
+                    delta[4 * i + w] = -J[8 * w + 4 * i] * d_align + v * J[8 * w + 4 * i + 3] * d_kappa
+            if small:
+                self.contact_evaluations_saved += 1
+                return self._dQ + np.array(delta).reshape(2, 4)
+        F, _ = self.correction.evaluate(z_start.tolist(), inputs[:4], inputs[4:], jacobian=False)
+        return np.array(F).reshape(2, 4)
+
     def _contact_step(self, h: float):
         cfg = self._configuration(h)
         stepper = self._stepper(cfg, h)
-        curvature, alignment = self._wheelset_inputs()
+        u = self._u
+        inputs = u[_CURVATURE_W].tolist() + u[_ALIGNMENT_W].tolist()
         z_start = self.x[stepper.z_index]
-        dQ_start = self.correction(z_start.reshape(4, -1), curvature, alignment)
+        dQ_start = self._start_value(z_start, inputs)
         limit = self.divergence_limit
         self.divergence_limit = math.inf  # the linear prediction is not the state: test after the correction
         try:
             super().step(h)
         finally:
             self.divergence_limit = limit
-        self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, curvature, alignment)
+        u_end = self._u
+        end = inputs if u_end is u else u_end[_CURVATURE_W].tolist() + u_end[_ALIGNMENT_W].tolist()
+        # first guess of dQ[k+1]: extrapolated from the last two start values (steps of one size)
+        previous = self._dQ_previous
+        guess = dQ_start if previous is None or previous[0] != h else 2.0 * dQ_start - previous[1]
+        self._dQ_x = None  # until the step has completed
+        self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, inputs[:4], inputs[4:],
+                                            guess, end[:4], end[4:])
+        self._dQ_x, self._dQ_inputs, self._dQ_jacobian = self.x, end, stepper.last_jacobian
+        self._dQ_previous = (h, dQ_start)
         if self._rate_inputs is not None:
             self._update_levers(*self._rate_inputs)
-        if not np.abs(self.x[0:8:2]).max() <= self.divergence_limit:
+        if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
             raise InstabilityError(self._instability_message(cfg))
 
     @property
@@ -531,11 +644,27 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     def get_state(self) -> dict:
         state = super().get_state()
         state["contact_dQ"] = self._dQ.copy()
+        # what makes the next step reuse dQ as the uninterrupted run would (a restored run repeats it bit
+        # for bit): the inputs and Jacobian of the end value, and the last start value of the first guess
+        reusable = self._dQ_x is self.x and self._dQ_inputs is not None
+        state["contact_dQ_inputs"] = np.array(self._dQ_inputs) if reusable else None
+        state["contact_dQ_jacobian"] = np.array(self._dQ_jacobian) if reusable else None
+        previous = self._dQ_previous
+        state["contact_dQ_previous"] = None if previous is None else np.array([previous[0], *previous[1].ravel()])
         return state
 
     def set_state(self, state: dict):
         super().set_state(state)
         self._dQ = np.array(state.get("contact_dQ", np.zeros((2, 4))), dtype=float)
+        inputs, jacobian = state.get("contact_dQ_inputs"), state.get("contact_dQ_jacobian")
+        if inputs is not None and jacobian is not None:
+            self._dQ_x, self._dQ_inputs = self.x, np.asarray(inputs, float).tolist()
+            self._dQ_jacobian = np.asarray(jacobian, float).tolist()
+        else:
+            self._dQ_x = self._dQ_inputs = self._dQ_jacobian = None
+        previous = state.get("contact_dQ_previous")
+        self._dQ_previous = (None if previous is None else
+                             (float(previous[0]), np.asarray(previous[1:], float).reshape(2, 4)))
 
 
 __all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NonlinearVehicleSimulator",
