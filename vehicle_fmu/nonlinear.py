@@ -69,6 +69,10 @@ RELINEARISE_TOLERANCE = 0.1  # relative Jacobian change that triggers a new line
 # is second order in the step, ~1e-8 relative; measured on a hunting run, the states move by 8e-10 of their
 # size against the fully converged Newton solution, far below the step's truncation error
 LINEAR_UPDATE_TOLERANCE = 1e-4
+# Newton steps up to this relative size are taken in full, without the line search's residual norms, in the
+# first PLAIN_NEWTON_ITERATIONS iterations of a step (the line search then guards against the flange's kink)
+PLAIN_NEWTON_STEP = 0.1
+PLAIN_NEWTON_ITERATIONS = 2
 
 
 class ContactCorrection:
@@ -208,8 +212,10 @@ class ImplicitContactStepper:
         self.relinearisations = 0
         self.last_jacobian = None  # the contact Jacobian of the last step's last Newton iteration (kernel list)
         self._scale_floor = {}
+        self._shift = None
         J_full = np.zeros((2 * nw, 4 * nw))  # the Newton iteration's full Jacobian (zeros off the blocks)
         self._J_buffer = (J_full.reshape(-1), J_full)
+        self._predictor = None  # the last Newton matrix's LU factors (its Jacobian is in _J_buffer)
         self._discretise()
 
     def _full(self, J):
@@ -238,6 +244,20 @@ class ImplicitContactStepper:
         self._relinearised = bool(np.any(self.J_ref))
         # Newton matrix of the unknown g[k+1] is I - (J - J_ref) S Gamma1: its constant part
         self._newton_base = np.eye(2 * self.n_wheelsets) + Jf @ self.S_G_end
+        self._predictor = None
+
+    def _input_shift(self, speed):
+        """(4 n_w, 2 n_w): the change of z that acts on the contact as a change of the inputs (curvature of
+        each wheelset, then alignment) does: alignment enters as y - alignment, curvature as a0 kappa beside
+        a0 psi'/v (so as v kappa on psi')."""
+        entry = self._shift
+        if entry is None or entry[0] != speed:
+            nw = self.n_wheelsets
+            E = np.zeros((4 * nw, 2 * nw))
+            E[3 * nw + np.arange(nw), np.arange(nw)] = speed
+            E[np.arange(nw), nw + np.arange(nw)] = -1.0
+            entry = self._shift = (speed, E)
+        return entry[1]
 
     def _floor(self, correction):
         """Scale floors of z (1 mm, 1 mrad and their rates at speed v), per correction (its speed)."""
@@ -304,40 +324,66 @@ class ImplicitContactStepper:
         if relinearised:
             g_start = g_start - Jr @ z_start
         z_pred = x_linear[self.z_index] + self.S_G_start @ g_start
-        g = (dQ_start if dQ_guess is None else dQ_guess).reshape(-1)
-        if relinearised:
-            g = g - Jr @ z_pred
         SG = self.S_G_end
-        z = z_pred + SG @ g  # first guess: z from the guessed end value
-        zl = z.tolist()
-        floor = self._floor(correction)
-        scale = [abs(a) + f for a, f in zip(zl, floor)]
-        step_limit = [LINEAR_UPDATE_TOLERANCE * s for s in scale]
-        curvature = curvature if curvature_end is None else curvature_end
-        alignment = alignment if alignment_end is None else alignment_end
+        J_flat, J_full = self._J_buffer
         curvature = curvature.tolist() if isinstance(curvature, np.ndarray) else list(curvature)
         alignment = alignment.tolist() if isinstance(alignment, np.ndarray) else list(alignment)
+        curvature_end = curvature if curvature_end is None else (
+            curvature_end.tolist() if isinstance(curvature_end, np.ndarray) else list(curvature_end))
+        alignment_end = alignment if alignment_end is None else (
+            alignment_end.tolist() if isinstance(alignment_end, np.ndarray) else list(alignment_end))
+        predictor = self._predictor
+        if dQ_guess is None and predictor is not None:
+            # first guess: the step's equations with dQ linearised about the start, dQ[k] + J (z - z[k]),
+            # the inputs' change included (alignment enters as y - alignment, curvature beside psi'/v), with
+            # the last step's Jacobian and the factorised Newton matrix that goes with it
+            w = z_pred - z_start
+            if curvature_end != curvature or alignment_end != alignment:
+                w += self._input_shift(correction.speed) @ np.subtract(curvature_end + alignment_end,
+                                                                       curvature + alignment)
+            rhs = g_start + J_full @ w if not relinearised else dQ_start.reshape(-1) + J_full @ w
+            if relinearised:
+                rhs -= Jr @ z_pred
+            g = self._getrs(*predictor, rhs)[0]
+        else:
+            g = (dQ_start if dQ_guess is None else dQ_guess).reshape(-1)
+            if relinearised:
+                g = g - Jr @ z_pred
+        z = z_pred + SG @ g  # z from the guessed end value
+        zl = z.tolist()
+        floor = self._floor(correction)
+        inverse_scale = [1.0 / (abs(a) + f) for a, f in zip(zl, floor)]
+        curvature, alignment = curvature_end, alignment_end
         evaluate = correction.evaluate
         F, J = evaluate(zl, curvature, alignment)
         r = g - F
         if relinearised:
             r += Jr @ z
-        J_flat, J_full = self._J_buffer
-        for _ in range(NEWTON_MAX_ITERATIONS):
+        for iteration in range(NEWTON_MAX_ITERATIONS):
             J_flat[self._j_flat] = J
             lu, piv, info = self._getrf(self._newton_base - J_full @ SG)
             if info != 0:
                 raise ModelError(f"the implicit contact step met a singular Newton matrix (h = {self.h:g} s, "
                                  f"speed {correction.speed:g} m/s); try a smaller step")
             dg = self._getrs(lu, piv, r)[0]
+            self._predictor = (lu, piv)
             dz = SG @ dg
-            if all(abs(d) <= t for d, t in zip(dz.tolist(), step_limit)):
+            step = max([abs(d) * s for d, s in zip(dz.tolist(), inverse_scale)])
+            if step <= LINEAR_UPDATE_TOLERANCE:
                 # a small last step: the end value follows from the Jacobian (the error is second order in
                 # dz, see LINEAR_UPDATE_TOLERANCE), saving an evaluation
                 g = g - dg
                 z = z - dz
                 break
-            norm = max(abs(a) / s for a, s in zip((SG @ r).tolist(), scale))
+            if step <= PLAIN_NEWTON_STEP and iteration < PLAIN_NEWTON_ITERATIONS:
+                # a moderate step early on: the full Newton step, without the line search's residual norms
+                z, g = z - dz, g - dg
+                F, J = evaluate(z.tolist(), curvature, alignment)
+                r = g - F
+                if relinearised:
+                    r += Jr @ z
+                continue
+            norm = max([abs(a) * s for a, s in zip((SG @ r).tolist(), inverse_scale)])
             if norm <= NEWTON_TOLERANCE:
                 g = np.array(F) - Jr @ z if relinearised else np.array(F)
                 break
@@ -349,7 +395,7 @@ class ImplicitContactStepper:
                 r = g_try - F
                 if relinearised:
                     r += Jr @ z_try
-                if max(abs(a) / s for a, s in zip((SG @ r).tolist(), scale)) < norm:
+                if max([abs(a) * s for a, s in zip((SG @ r).tolist(), inverse_scale)]) < norm:
                     break
                 t *= 0.5
             z, g = z_try, g_try
@@ -530,6 +576,7 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
         self._steppers = {}
+        self._levers_deferred = False
         self._dQ = np.zeros((2, 4))
         # what the last step's end value dQ[k+1] was evaluated at (see _start_value); None: not reusable
         self._dQ_x = self._dQ_inputs = self._dQ_jacobian = self._dQ_previous = None
@@ -604,25 +651,30 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         z_start = self.x[stepper.z_index]
         dQ_start = self._start_value(z_start, inputs)
         limit = self.divergence_limit
-        self.divergence_limit = math.inf  # the linear prediction is not the state: test after the correction
+        # the linear prediction is not the state: the divergence test and the lever angles and pin forces
+        # come after the correction
+        self.divergence_limit, self._levers_deferred = math.inf, True
         try:
             super().step(h)
         finally:
-            self.divergence_limit = limit
+            self.divergence_limit, self._levers_deferred = limit, False
         u_end = self._u
         end = inputs if u_end is u else u_end[_CURVATURE_W].tolist() + u_end[_ALIGNMENT_W].tolist()
-        # first guess of dQ[k+1]: extrapolated from the last two start values (steps of one size)
-        previous = self._dQ_previous
-        guess = dQ_start if previous is None or previous[0] != h else 2.0 * dQ_start - previous[1]
         self._dQ_x = None  # until the step has completed
         self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, inputs[:4], inputs[4:],
-                                            guess, end[:4], end[4:])
+                                            None, end[:4], end[4:])
         self._dQ_x, self._dQ_inputs, self._dQ_jacobian = self.x, end, stepper.last_jacobian
         self._dQ_previous = (h, dQ_start)
         if self._rate_inputs is not None:
-            self._update_levers(*self._rate_inputs)
+            VehicleSimulator._update_levers(self, *self._rate_inputs)
         if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
             raise InstabilityError(self._instability_message(cfg))
+
+    def _update_levers(self, cfg, u, restoring, theta_lock):
+        # within a contact step the linear simulator's own update would see the linear prediction: skipped,
+        # the contact step makes it at the corrected state
+        if not self._levers_deferred:
+            VehicleSimulator._update_levers(self, cfg, u, restoring, theta_lock)
 
     @property
     def xdot(self) -> np.ndarray:
