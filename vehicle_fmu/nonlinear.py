@@ -103,9 +103,16 @@ class ContactCorrection:
             Wheelset lateral displacement (from its local frame) [m], yaw [rad] and their rates.
         curvature, alignment : ndarray (n_w,)
             Track curvature [1/m] and alignment (track-centre offset) [m] at each wheelset.
+
+        One state (Z of shape (4, n_w)) goes through the scalar kernel (:meth:`evaluate`), a batch through
+        the vectorised :meth:`WheelsetContact.correction_forces`; the two agree to rounding (tested).
         """
-        if Z.ndim == 3:
-            curvature, alignment = curvature[:, None], alignment[:, None]
+        if Z.ndim == 2:
+            nw = Z.shape[1]
+            F, _ = self.evaluate(Z.reshape(-1).tolist(), np.broadcast_to(curvature, (nw,)).tolist(),
+                                 np.broadcast_to(alignment, (nw,)).tolist(), jacobian=False)
+            return np.array(F).reshape(2, nw)
+        curvature, alignment = np.asarray(curvature)[:, None], np.asarray(alignment)[:, None]
         return np.stack(self.contact.correction_forces(Z[0] - alignment, Z[1], Z[2], Z[3], self.speed, curvature,
                                                        self.conicity))
 
@@ -216,6 +223,7 @@ class ImplicitContactStepper:
         J_full = np.zeros((2 * nw, 4 * nw))  # the Newton iteration's full Jacobian (zeros off the blocks)
         self._J_buffer = (J_full.reshape(-1), J_full)
         self._predictor = None  # the last Newton matrix's LU factors (its Jacobian is in _J_buffer)
+        self._predictor_source = None  # the kernel Jacobian list they were made from
         self._discretise()
 
     def _full(self, J):
@@ -244,7 +252,20 @@ class ImplicitContactStepper:
         self._relinearised = bool(np.any(self.J_ref))
         # Newton matrix of the unknown g[k+1] is I - (J - J_ref) S Gamma1: its constant part
         self._newton_base = np.eye(2 * self.n_wheelsets) + Jf @ self.S_G_end
-        self._predictor = None
+        self._predictor = self._predictor_source = None
+
+    def prime(self, J):
+        """Make the first guess of the next step (see :meth:`complete`) from the contact Jacobian ``J`` (a
+        kernel list, e.g. the last step's :attr:`last_jacobian`), or take the start value as the guess
+        (J None). The predictor then depends only on J: a run restored from a saved state repeats it."""
+        if J is None:
+            self._predictor = self._predictor_source = None
+            return
+        J_flat, J_full = self._J_buffer
+        J_flat[self._j_flat] = J
+        lu, piv, info = self._getrf(self._newton_base - J_full @ self.S_G_end)
+        self._predictor = (lu, piv) if info == 0 else None
+        self._predictor_source = J
 
     def _input_shift(self, speed):
         """(4 n_w, 2 n_w): the change of z that acts on the contact as a change of the inputs (curvature of
@@ -403,7 +424,7 @@ class ImplicitContactStepper:
             raise ModelError(f"the implicit contact step did not converge in {NEWTON_MAX_ITERATIONS} Newton "
                              f"iterations (h = {self.h:g} s, speed {correction.speed:g} m/s); try a smaller step")
         x_new = x_linear + self.G_both @ np.concatenate((g_start, g))
-        self.last_jacobian = J
+        self.last_jacobian = self._predictor_source = J
         dQ_end = g + Jr @ z if relinearised else g
         if self.relinearise_tolerance is not None:
             # J of the last Newton step (within one Newton step of the solution): enough for a 10 % test
@@ -579,7 +600,7 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self._levers_deferred = False
         self._dQ = np.zeros((2, 4))
         # what the last step's end value dQ[k+1] was evaluated at (see _start_value); None: not reusable
-        self._dQ_x = self._dQ_inputs = self._dQ_jacobian = self._dQ_previous = None
+        self._dQ_x = self._dQ_inputs = self._dQ_jacobian = None
         self.contact_evaluations_saved = 0  # steps whose dQ[k] came from the last step (diagnostics)
         # state rates per unit (F_y w1..w4, M_z w1..w4): the same in every joint-B configuration
         self._contact_input = force_input_matrix(self.model)[:, np.r_[0:8:2, 1:8:2]]
@@ -649,7 +670,12 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         u = self._u
         inputs = u[_CURVATURE_W].tolist() + u[_ALIGNMENT_W].tolist()
         z_start = self.x[stepper.z_index]
+        reusable = self._dQ_x is self.x and self._dQ_inputs is not None
         dQ_start = self._start_value(z_start, inputs)
+        # the first guess from the last step's Jacobian when it belongs to this state, else from dQ[k]
+        J_last = self._dQ_jacobian if reusable else None
+        if stepper._predictor_source is not J_last:
+            stepper.prime(J_last)
         limit = self.divergence_limit
         # the linear prediction is not the state: the divergence test and the lever angles and pin forces
         # come after the correction
@@ -664,7 +690,6 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, inputs[:4], inputs[4:],
                                             None, end[:4], end[4:])
         self._dQ_x, self._dQ_inputs, self._dQ_jacobian = self.x, end, stepper.last_jacobian
-        self._dQ_previous = (h, dQ_start)
         if self._rate_inputs is not None:
             VehicleSimulator._update_levers(self, *self._rate_inputs)
         if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
@@ -696,13 +721,11 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     def get_state(self) -> dict:
         state = super().get_state()
         state["contact_dQ"] = self._dQ.copy()
-        # what makes the next step reuse dQ as the uninterrupted run would (a restored run repeats it bit
-        # for bit): the inputs and Jacobian of the end value, and the last start value of the first guess
+        # what makes the next step reuse dQ and make its first guess as the uninterrupted run would (a
+        # restored run repeats it bit for bit): the inputs and the Jacobian of the end value
         reusable = self._dQ_x is self.x and self._dQ_inputs is not None
         state["contact_dQ_inputs"] = np.array(self._dQ_inputs) if reusable else None
         state["contact_dQ_jacobian"] = np.array(self._dQ_jacobian) if reusable else None
-        previous = self._dQ_previous
-        state["contact_dQ_previous"] = None if previous is None else np.array([previous[0], *previous[1].ravel()])
         return state
 
     def set_state(self, state: dict):
@@ -714,9 +737,6 @@ class NonlinearVehicleSimulator(VehicleSimulator):
             self._dQ_jacobian = np.asarray(jacobian, float).tolist()
         else:
             self._dQ_x = self._dQ_inputs = self._dQ_jacobian = None
-        previous = state.get("contact_dQ_previous")
-        self._dQ_previous = (None if previous is None else
-                             (float(previous[0]), np.asarray(previous[1:], float).reshape(2, 4)))
 
 
 __all__ = ["ContactCorrection", "ImplicitContactStepper", "NonlinearVehicleIntegrator", "NonlinearVehicleSimulator",
