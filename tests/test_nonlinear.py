@@ -472,3 +472,170 @@ def test_aitken_amplitude_extrapolation():
     # frequency from interpolated upward mean crossings of a sampled sine, to 1e-3
     t = np.arange(0, 1.0, 2e-3)
     assert oscillation_frequency(np.sin(2 * np.pi * 4.3 * t + 0.3), 2e-3) == pytest.approx(4.3, rel=1e-3)
+
+
+# ------------------------------------------------------------------------------------------ the fast step (issue 12 target)
+
+def kink_free_states(rng, n, flange_clearance, knots=()):
+    """Random wheelset states (4, 4) each, none within 1e-6 m of the flange kink or of a table knot, and
+    with every wheel's creep force ratio beta away from the Shen-Hedrick-Elkins breakpoint 3."""
+    out = []
+    while len(out) < n:
+        Z = rng.normal(0, [6e-3, 3e-3, 0.1, 0.1], size=(4, 4))
+        y = np.abs(Z[0])
+        if np.min(np.abs(y - flange_clearance)) < 1e-6 or (len(knots) and np.min(np.abs(Z[0][:, None] - knots)) < 1e-6):
+            continue
+        out.append(Z)
+    return out
+
+
+def test_contact_kernel_equals_the_vectorised_law_and_its_jacobian_the_derivatives():
+    # the integrator's scalar kernel (WheelsetContact.correction_terms) must give dQ of correction_forces to
+    # rounding (rel. 1e-12 of the force scale) and the exact Jacobian of the same formulas: against central
+    # differences (steps 1e-8 m, 1e-8 rad and their rates at v; truncation and rounding ~1e-6 relative of the
+    # column's scale, hence rel. 1e-5), for the parametric tread (with and without the contact-angle term, a
+    # non-integer exponent), the linear contact and a tabulated geometry, over states on the tread and on the
+    # flange, saturated and not (kinks avoided: a one-sided derivative is returned there)
+    rng = np.random.default_rng(7)
+    tread = ParametricTread(LAM, CONV.flange_clearance, CONV.a0)
+    ty = np.linspace(-12e-3, 12e-3, 241)
+    table = TabulatedGeometry(ty, tread.rolling_radius_difference(ty), tread.contact_angle_difference(ty), CONV.a0)
+    contacts = [(nonlinear_contact(CONV, LAM), ()),
+                (nonlinear_contact(CONV, LAM, ContactParameters(contact_angle_term=False, tread_exponent=4.5)), ()),
+                (linear_contact(CONV, LAM), ()), (WheelsetContact(CONV, table, ContactParameters()), ty)]
+    v = 25.0
+    steps = np.array([1e-8, 1e-8, 1e-8 * v, 1e-8 * v / CONV.a0])
+    for wc, knots in contacts:
+        for Z in kink_free_states(rng, 40, CONV.flange_clearance, np.asarray(knots)):
+            kappa, align = rng.normal(0, 4e-3, 4), np.zeros(4)
+            F, J = wc.correction_terms(Z.reshape(-1).tolist(), v, kappa.tolist(), align.tolist(), LAM)
+            ref = np.concatenate(wc.correction_forces(Z[0], Z[1], Z[2], Z[3], v, kappa, LAM))
+            force_scale = 2 * CONV.f22 * 1e-3 + np.abs(ref).max()
+            np.testing.assert_allclose(F, ref, rtol=0, atol=1e-12 * force_scale)
+            J = np.array(J).reshape(4, 2, 4)  # wheelset, (dF_y, dM_z), (y, psi, y', psi')
+            for j in range(4):
+                Zp, Zm = Z.copy(), Z.copy()
+                Zp[j] += steps[j]
+                Zm[j] -= steps[j]
+                fd = (np.concatenate(wc.correction_forces(Zp[0], Zp[1], Zp[2], Zp[3], v, kappa, LAM))
+                      - np.concatenate(wc.correction_forces(Zm[0], Zm[1], Zm[2], Zm[3], v, kappa, LAM))) / (2 * steps[j])
+                fd = fd.reshape(2, 4).T
+                column_scale = 2 * CONV.f22 / (1.0 if j in (0, 1) else v) + np.abs(fd).max()
+                np.testing.assert_allclose(J[:, :, j], fd, rtol=0, atol=1e-5 * column_scale)
+        # the alignment enters as y - alignment
+        Z = kink_free_states(rng, 1, CONV.flange_clearance, np.asarray(knots))[0]
+        align = rng.normal(0, 1e-3, 4)
+        F, _ = wc.correction_terms(Z.reshape(-1).tolist(), v, [0.0] * 4, align.tolist(), LAM, jacobian=False)
+        np.testing.assert_allclose(F, np.concatenate(wc.correction_forces(Z[0] - align, Z[1], Z[2], Z[3], v, 0.0, LAM)),
+                                   rtol=0, atol=1e-12 * 2 * CONV.f22 * 1e-2)
+
+
+def test_geometry_terms_are_the_closed_forms_and_their_slopes():
+    # ContactGeometry.terms (the kernel's per-wheelset geometry) equals the vectorised Delta r and tan d_L -
+    # tan d_R (rel. 1e-12, rounding) and their slopes equal central differences (step 1e-8 m; within 1e-6 of
+    # 2 lambda, resp. 1e-5 of the largest slope of tan d_L - tan d_R on the tread: the differences' truncation
+    # error, 3e-4 1/m at y = 0), on the tread and beyond the flange clearance
+    tread = ParametricTread(LAM, 5e-3, 0.72, rise=2.0, exponent=3.0)
+    ty = np.linspace(-12e-3, 12e-3, 241)
+    table = TabulatedGeometry(ty, tread.rolling_radius_difference(ty), tread.contact_angle_difference(ty), 0.72)
+    e = 1e-8
+    for geo in (tread, ParametricTread(LAM, 5e-3, 0.72, 3.0, 4.5), LinearGeometry(LAM, 0.72), table):
+        centre = 3e-5 if geo is table else 0.0  # the table's slopes: those of the segment (no knot straddled)
+        slope_scale = 1.0 + abs(geo.terms(0.999 * 5e-3)[3])  # the largest slope of tan d_L - tan d_R [1/m]
+        for y in (-9.05e-3, -4.31e-3, -1e-5, centre, 2.33e-4, 3.17e-3, 4.999e-3, 5.23e-3, 13.1e-3):
+            dr, drs, dt, dts = geo.terms(y)
+            assert dr == pytest.approx(float(geo.rolling_radius_difference(y)), rel=1e-12, abs=1e-18)
+            assert dt == pytest.approx(float(geo.contact_angle_difference(y)), rel=1e-12, abs=1e-18)
+            fd_r = float(geo.rolling_radius_difference(y + e) - geo.rolling_radius_difference(y - e)) / (2 * e)
+            fd_t = float(geo.contact_angle_difference(y + e) - geo.contact_angle_difference(y - e)) / (2 * e)
+            assert drs == pytest.approx(fd_r, abs=1e-6 * 2 * LAM)
+            assert dts == pytest.approx(fd_t, abs=1e-5 * slope_scale)
+
+
+def route_inputs_foh(params, speed, h, n, irregularities="fra6", start_distance=190.0):
+    """The track FMU's values and first-order-hold slopes at t_k = k h on the default route (n steps)."""
+    from bogie_core.names import SLOPE_PREFIX, VEHICLE_REAL_INPUTS
+    from track_fmu.track_model import TrackModel
+
+    track = TrackModel({"route": "default", "irregularities": irregularities, "seed": 1, "speed": speed,
+                        "start_distance": start_distance, "communication_step": h, "a": params.a, "l0": params.l0},
+                       0.0, n * h)
+    out = track.outputs_on_grid(0.0, h, 0, n)
+    return (np.stack([out[k] for k in VEHICLE_REAL_INPUTS], 1),
+            np.stack([out[SLOPE_PREFIX + k] for k in VEHICLE_REAL_INPUTS], 1))
+
+
+def test_simulator_reuses_the_end_value_and_a_restored_run_repeats_it_bit_for_bit():
+    # issue 12 target (a nonlinear co-simulation step at most 2x a linear one): each step's start value
+    # dQ[k] is the last step's end value, evaluated at the end inputs u + h slopes. On the default route with
+    # first-order-hold inputs from the track (FRA class 6, 10 ms, Model II Set 2, 80 km/h) every step after
+    # the first reuses it, and the run equals one that evaluates dQ[k] afresh every step to the Newton
+    # tolerance (rel. 1e-8 of the state; measured 3e-10). With zero-order hold the inputs jump between steps
+    # by more than the linear update's tolerance: dQ[k] is then evaluated (only the Newton iteration's first
+    # guess differs from the fresh run's). A run restored from get_state (copied) mid-way repeats the
+    # uninterrupted one bit for bit (the FMU's get/set state), on the same simulator and on a new one.
+    import copy
+
+    p = vehicle_parameters("model-2-set-2")
+    v, h, n = 80 * KMH, 0.01, 200
+    U, S = route_inputs_foh(p, v, h, n)
+    for hold in ("first-order", "zero-order"):
+        runs = []
+        for fresh in (False, True):
+            sim = NonlinearVehicleSimulator(p, v, 0.2, ContactParameters(), initial_joint_b=FREE)
+            X = np.empty((n, 34))
+            for k in range(n):
+                if fresh:
+                    sim.x = sim.x.copy()  # a new state object: the end value is not reused
+                sim.set_input_vector(U[k], [0] * 4, [0.0] * 4, S[k] if hold == "first-order" else None)
+                sim.step(h)
+                X[k] = sim.x
+            runs.append((X, sim.contact_evaluations_saved))
+        (X, saved), (X_fresh, saved_fresh) = runs
+        assert saved_fresh == 0 and saved == (n - 1 if hold == "first-order" else 0)
+        assert np.abs(X - X_fresh).max() <= 1e-8 * np.abs(X_fresh).max()
+    sim = NonlinearVehicleSimulator(p, v, 0.2, ContactParameters(), initial_joint_b=FREE)
+    tail, saved_state = [], None
+    for k in range(n):
+        if k == n // 2:
+            saved_state = copy.deepcopy(sim.get_state())
+        sim.set_input_vector(U[k], [0] * 4, [0.0] * 4, S[k])
+        sim.step(h)
+        if k >= n // 2:
+            tail.append(sim.x.copy())
+    for restored in (sim, NonlinearVehicleSimulator(p, v, 0.2, ContactParameters(), initial_joint_b=FREE)):
+        restored.set_state(copy.deepcopy(saved_state))
+        again = []
+        for k in range(n // 2, n):
+            restored.set_input_vector(U[k], [0] * 4, [0.0] * 4, S[k])
+            restored.step(h)
+            again.append(restored.x.copy())
+        assert np.array_equal(np.array(again), np.array(tail))
+
+
+def test_simulator_step_size_convergence_with_first_order_hold_inputs():
+    # issue 12: "state the method and show its step-size convergence" -- the simulator as the FMU runs it:
+    # first-order-hold route inputs (the track's values and slopes at each step), the end value reused as
+    # the next start value (its input mismatch is rounding), Model II Set 2 at 80 km/h entering the default
+    # route's transition from a 3 mm disturbance of every wheelset (no irregularities: a smooth input). The
+    # largest error of the 17 coordinates over 1 s against a 0.5 ms run falls >= 2.5x a halving (second
+    # order: 4x; measured 3.0x and 4.1x at 8 -> 4 -> 2 ms).
+    p = vehicle_parameters("model-2-set-2")
+    v, t_end = 80 * KMH, 1.0
+
+    def run(h, every):
+        n = int(round(t_end / h))
+        U, S = route_inputs_foh(p, v, h, n, irregularities="none")
+        sim = NonlinearVehicleSimulator(p, v, 0.2, ContactParameters(), initial_joint_b=FREE)
+        sim.x = initial_disturbance(p, 3e-3)
+        X = []
+        for k in range(n):
+            sim.set_input_vector(U[k], [0] * 4, [0.0] * 4, S[k])
+            sim.step(h)
+            if (k + 1) % every == 0:
+                X.append(sim.x[:17].copy())
+        return np.array(X)
+
+    ref = run(0.5e-3, 16)
+    errors = [np.abs(run(h, every) - ref).max() for h, every in ((8e-3, 1), (4e-3, 2), (2e-3, 4))]
+    assert errors[0] / errors[1] >= 2.5 and errors[1] / errors[2] >= 2.5, errors
