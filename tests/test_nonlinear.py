@@ -639,3 +639,26 @@ def test_simulator_step_size_convergence_with_first_order_hold_inputs():
     ref = run(0.5e-3, 16)
     errors = [np.abs(run(h, every) - ref).max() for h, every in ((8e-3, 1), (4e-3, 2), (2e-3, 4))]
     assert errors[0] / errors[1] >= 2.5 and errors[1] / errors[2] >= 2.5, errors
+
+
+def test_contact_quantities_of_a_few_wheelsets_equal_the_vectorised_ones():
+    # WheelsetContact.forces of one state of the four wheelsets runs on plain floats (the vehicle FMU asks for
+    # the contact quantities at every recorded row); it must equal the vectorised path (a batch of states)
+    # to rounding (rel. 1e-12 of each quantity's largest value) with the same flange flags, for the tread,
+    # the linear contact and a tabulated geometry, on the tread and on the flange
+    rng = np.random.default_rng(11)
+    tread = ParametricTread(LAM, CONV.flange_clearance, CONV.a0)
+    ty = np.linspace(-12e-3, 12e-3, 241)
+    table = TabulatedGeometry(ty, tread.rolling_radius_difference(ty), tread.contact_angle_difference(ty), CONV.a0)
+    for wc in (nonlinear_contact(CONV, LAM), nonlinear_contact(CONV, LAM, ContactParameters(contact_angle_term=False)),
+               linear_contact(CONV, LAM), WheelsetContact(CONV, table, ContactParameters())):
+        for _ in range(50):
+            y, psi, yd, psid = rng.normal(0, [6e-3, 3e-3, 0.1, 0.1], size=(4, 4))
+            kappa = rng.normal(0, 4e-3, 4)
+            one = wc.forces(y, psi, yd, psid, 25.0, kappa)
+            batch = wc.forces(*(np.tile(a, (2, 1)) for a in (y, psi, yd, psid)), 25.0, np.tile(kappa, (2, 1)))
+            for name in ("lateral", "yaw", "flange", "Y_left", "Y_right", "xi_x", "xi_y", "saturation"):
+                b = getattr(batch, name)[1]
+                np.testing.assert_allclose(getattr(one, name), b, rtol=0, atol=1e-12 * (np.abs(b).max() + 1e-300))
+            assert np.array_equal(one.flange_contact, batch.flange_contact[1])
+            assert one.Q == batch.Q

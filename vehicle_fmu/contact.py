@@ -227,6 +227,12 @@ class ContactGeometry:
         """Roll angle of the wheelset on level rails, Delta r(y) / (2 a0) [rad]."""
         return self.rolling_radius_difference(y) / (2.0 * self.half_gauge)
 
+    def angle_tangents(self, y: float) -> tuple:
+        """:meth:`contact_angle_tangents` at one displacement y [m], as floats (this default evaluates the
+        vectorised method; the geometries of this module override it with their closed forms)."""
+        tan_l, tan_r = self.contact_angle_tangents(np.array([float(y)]))
+        return float(tan_l[0]), float(tan_r[0])
+
     def terms(self, y: float) -> tuple:
         """(Delta r, d(Delta r)/dy, tan d_L - tan d_R, d(tan d_L - tan d_R)/dy) at one displacement y [m]
         [m, -, -, 1/m], as floats: what the time integrator's contact kernel
@@ -339,6 +345,14 @@ class ParametricTread(ContactGeometry):
         ac = np.minimum(np.abs(y), self.flange_clearance)
         return np.sign(y) * (self.exponent * self._c) * ac ** (self.exponent - 1.0)
 
+    def angle_tangents(self, y: float) -> tuple:
+        """(rho'(y), rho'(-y)) at one displacement y [m]: only the wheel whose contact point shifts towards
+        its flange leaves the conicity lambda."""
+        lam, yf, n = self.conicity, self.flange_clearance, self.exponent
+        a = abs(y)
+        rise = n * self._c * (a if a < yf else yf) ** (n - 1.0)
+        return (lam + rise, lam) if y > 0.0 else (lam, lam + rise) if y < 0.0 else (lam, lam)
+
     def terms(self, y: float) -> tuple:
         """:meth:`ContactGeometry.terms` in closed form (one branch per side)::
 
@@ -371,6 +385,9 @@ class LinearGeometry(ContactGeometry):
 
     def terms(self, y: float) -> tuple:
         return 2.0 * self.conicity * y, 2.0 * self.conicity, 0.0, 0.0
+
+    def angle_tangents(self, y: float) -> tuple:
+        return self.conicity, self.conicity
 
 
 @dataclass(frozen=True)
@@ -414,11 +431,13 @@ class TabulatedGeometry(ContactGeometry):
         slopes = [np.diff(t) / np.diff(y) for t in tv]
         object.__setattr__(self, "_scalar_table", (y.tolist(), tv[0].tolist(), tv[1].tolist(),
                                                    slopes[0].tolist(), slopes[1].tolist()))
+        object.__setattr__(self, "_conicity", 0.5 * float(np.interp(1e-9, self.y, self.delta_r)
+                                                          - np.interp(-1e-9, self.y, self.delta_r)) / 2e-9)
 
     @property
     def conicity(self) -> float:
         """Half the slope of Delta r at y = 0 [-]."""
-        return 0.5 * float(np.interp(1e-9, self.y, self.delta_r) - np.interp(-1e-9, self.y, self.delta_r)) / 2e-9
+        return self._conicity
 
     def _interp(self, table, y):
         y = np.asarray(y, float)
@@ -433,6 +452,10 @@ class TabulatedGeometry(ContactGeometry):
 
     def contact_angle_difference(self, y):
         return self._interp(self.delta_tan, y)
+
+    def angle_tangents(self, y: float) -> tuple:
+        d = 0.5 * self.terms(y)[2]
+        return self._conicity + d, self._conicity - d
 
     def terms(self, y: float) -> tuple:
         """:meth:`ContactGeometry.terms` from the table: the values interpolated linearly, the slopes those
@@ -644,6 +667,8 @@ class WheelsetContact:
         """
         p, c = self.params, self.contact
         y = np.asarray(y, float)
+        if y.ndim == 1 and y.size <= FEW_WHEELSETS:
+            return self._forces_few(y, psi, ydot, psidot, speed, curvature)
         xi_x = (self.geometry.rolling_radius_difference(y) / (2.0 * p.r0) + p.a0 * np.asarray(psidot) / speed
                 + p.a0 * np.asarray(curvature, float))
         xi_y = np.asarray(ydot) / speed - np.asarray(psi)
@@ -670,6 +695,46 @@ class WheelsetContact:
         return WheelsetContactForces(lateral=lateral, yaw=yaw, flange=flange, flange_contact=over > 0,
                                      Y_left=Y_left, Y_right=Y_right, Q=self.Q, xi_x=xi_x, xi_y=xi_y,
                                      saturation=eps)
+
+    def _forces_few(self, y, psi, ydot, psidot, speed, curvature):
+        """:meth:`forces` of a few wheelsets (1-D ``y``) on plain floats: the same arithmetic, a fraction of
+        the numpy calls' overhead (the vehicle FMU asks for the contact quantities at every recorded row)."""
+        n = y.size
+        a0, r0, f11, f22, Q, inv_mu_q, kf, yf = self._kernel_constants
+        geometry = self.geometry
+        lam = geometry.conicity
+        rows = [[0.0] * n for _ in range(10)]
+        lateral, yaw, flange, over_row, Y_left, Y_right, xi_xs, xi_ys, eps_row, _ = rows
+        saturation, with_flange, angle = self.saturation, self.flange, self._angle_term
+        mu_q = self.contact.friction * Q
+        for w, (yw, psi_w, yd, pd, kappa) in enumerate(zip(y.tolist(), _floats(psi, n), _floats(ydot, n),
+                                                           _floats(psidot, n), _floats(curvature, n))):
+            xi_x = geometry.terms(yw)[0] / (2.0 * r0) + a0 * pd / speed + a0 * kappa
+            xi_y = yd / speed - psi_w
+            fx, fy = -f11 * xi_x, -f22 * xi_y
+            eps = 1.0
+            if saturation:
+                beta = math.hypot(fx, fy) / mu_q
+                eps = 1.0 - beta / 3.0 + beta * beta / 27.0 if beta < 3.0 else 1.0 / beta
+                fx, fy = eps * fx, eps * fy
+            over = abs(yw) - yf
+            f_flange = kf * over if (with_flange and over > 0.0) else 0.0
+            if angle:
+                tan_l, tan_r = geometry.angle_tangents(yw)
+                angle_force = -Q * (tan_l - tan_r)
+            else:
+                tan_l = tan_r = lam
+                angle_force = 0.0
+            sgn = 1.0 if yw > 0.0 else -1.0 if yw < 0.0 else 0.0
+            lateral[w] = 2.0 * fy + angle_force - sgn * f_flange
+            yaw[w] = 2.0 * a0 * fx
+            flange[w], over_row[w] = f_flange, over
+            Y_left[w] = -fy + Q * tan_l + (f_flange if yw > 0.0 else 0.0)
+            Y_right[w] = fy + Q * tan_r + (f_flange if yw < 0.0 else 0.0)
+            xi_xs[w], xi_ys[w], eps_row[w] = xi_x, xi_y, eps
+        a = np.array(rows[:9])
+        return WheelsetContactForces(lateral=a[0], yaw=a[1], flange=a[2], flange_contact=a[3] > 0.0, Y_left=a[4],
+                                     Y_right=a[5], Q=self.Q, xi_x=a[6], xi_y=a[7], saturation=a[8])
 
     def generalised_forces(self, y, psi, ydot, psidot, speed, curvature=0.0):
         """(F_y [N], M_z [N*m]) only: the cheap path of :meth:`forces` for time stepping."""
@@ -804,6 +869,17 @@ class WheelsetContact:
                 J += (lat_y, l_fy * f22, -l_fy * f22 * inv_v, l_fx * gx_pd,
                       m_fx * gx_y + lin_y, m_fy * f22, -m_fy * f22 * inv_v, m_fx * gx_pd + lin_pd)
         return lateral + yaw, J
+
+
+#: :meth:`WheelsetContact.forces` of at most this many wheelsets (a 1-D ``y``) runs on plain floats
+FEW_WHEELSETS = 8
+
+
+def _floats(a, n):
+    """``a`` (a scalar or n values) as a list of n floats."""
+    if isinstance(a, np.ndarray) and a.shape == (n,):
+        return a.tolist()
+    return np.broadcast_to(np.asarray(a, float), (n,)).tolist()
 
 
 def safety_summary(forces: WheelsetContactForces, contact: ContactParameters, sample_time: float | None = None,
