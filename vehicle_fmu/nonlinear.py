@@ -16,8 +16,21 @@ values at the start and the end of the step::
 
 (Phi = e^{Ah}, Gamma0, Gamma1 the zero- and first-order-hold integrals of :func:`discretise_foh`). The end
 value dQ[k+1] = dQ(x[k+1]) makes the step implicit; it depends only on the 4 n_w wheelset coordinates and
-rates z = S x, so each step solves the 16-unknown system z = S x_pred + S Gamma1 dQ(z) by Newton's method
-with a finite-difference Jacobian (block-diagonal over the wheelsets, one batched evaluation).
+rates z = S x, and z on it through z = S x_pred + S Gamma1 dQ[k+1], so each step solves for the 2 n_w end
+values (8 for the vehicle) by Newton's method (:meth:`ImplicitContactStepper.complete`):
+
+- dQ and its **analytic Jacobian** (block-diagonal over the wheelsets) come from one pass over plain Python
+  floats (:meth:`vehicle_fmu.contact.WheelsetContact.correction_terms`): for four wheelsets that costs a
+  fraction of the same arithmetic as numpy calls on (4,) arrays, whose cost is the per-call overhead;
+- the 8 x 8 Newton matrix I - J S Gamma1 is factorised by LAPACK (getrf/getrs, without np.linalg's
+  overhead); the **first guess** solves the step's equations with dQ linearised about the start of the step
+  with the last step's Jacobian, reusing its factorised matrix, so a step usually needs one or two
+  evaluations; a step whose Newton update is below :data:`LINEAR_UPDATE_TOLERANCE` takes the update
+  without another evaluation;
+- in :class:`NonlinearVehicleSimulator` the start value dQ[k] is the last step's end value (evaluated at
+  the state x[k] and the inputs at the end of that step), not evaluated again: with first-order-hold inputs
+  the two differ by rounding, and a small difference is carried over by the Jacobian, a larger one (the
+  jumps of zero-order-hold inputs) evaluated.
 
 **Re-linearisation** (default of :class:`NonlinearVehicleIntegrator`): the same equations are written as
 x' = (A + B_c J_ref S) x + B_u u + B_c (dQ - J_ref z) with J_ref the contact's Jacobian at a recent state,
@@ -38,7 +51,12 @@ Properties:
   entry at 40 km/h onto R = 150 m with repeated flange impacts, where the plain scheme degrades to first
   order with numerical damping of the flange bounce (errors 7.0, 5.0, 3.6, 1.6 mm at h = 4, 2, 1, 0.5 ms),
   the re-linearised one gives 1.7, 0.42, 0.16, 0.07 mm (4x, 2.7x, 2.3x a halving; the flange force is only
-  continuous, so second order is not reached across impacts).
+  continuous, so second order is not reached across impacts). :class:`NonlinearVehicleSimulator` with
+  first-order-hold route inputs (the end value reused as the next start value), entering the default
+  route's transition at 80 km/h: 3.0x and 4.1x a halving at 8, 4, 2 ms (tested);
+- cost (benchmarks/bench_nonlinear.py, section 3): see the benchmark; the analytic Jacobian, the reuse and
+  the linearised first guess left the trajectories of the finite-difference version within 1.2e-9 m on the
+  curve entry above, 3e-13 m on the hunting run and 1e-12 m for the simulator on a uniform curve.
 """
 from __future__ import annotations
 
@@ -67,7 +85,8 @@ NEWTON_MAX_ITERATIONS = 25
 RELINEARISE_TOLERANCE = 0.1  # relative Jacobian change that triggers a new linearisation [-]
 # relative Newton step below which dQ is updated from its Jacobian instead of evaluated again [-]: the error
 # is second order in the step, ~1e-8 relative; measured on a hunting run, the states move by 8e-10 of their
-# size against the fully converged Newton solution, far below the step's truncation error
+# size against the fully converged Newton solution, and on the default route with FRA class-6 irregularities
+# at 10 ms by 1.5e-10 (a 10 ms step's own error there is ~5e-3), far below the step's truncation error
 LINEAR_UPDATE_TOLERANCE = 1e-4
 # Newton steps up to this relative size are taken in full, without the line search's residual norms, in the
 # first PLAIN_NEWTON_ITERATIONS iterations of a step (the line search then guards against the flange's kink)
@@ -303,7 +322,8 @@ class ImplicitContactStepper:
         dQ_start : ndarray (2, n_w)
             dQ at x[k] and the inputs of this step.
         dQ_guess : ndarray (2, n_w), optional
-            First guess of dQ[k+1] (e.g. extrapolated from the last two steps); default dQ[k].
+            First guess of dQ[k+1] (e.g. extrapolated from the last two steps); default the linearised
+            prediction of :meth:`complete` (dQ[k] on the first step, or after :meth:`prime` with None).
 
         Raises
         ------
@@ -570,9 +590,13 @@ class NonlinearVehicleSimulator(VehicleSimulator):
     :class:`ImplicitContactStepper` (module docstring) on the same configuration's state matrix (plain scheme,
     J_ref = 0, one stepper cached per configuration and step size, like the linear matrices). The wheelsets'
     creepages see the route's curvature and alignment inputs; the cross-level input acts through the linear
-    model's term (Li, thesis, Eq. 2-13c) only. After the correction the lever angles and pin
-    forces are re-evaluated at the corrected state; a lever's locking test within the step itself sees the
-    linear prediction (it acts from the next step, as in the linear simulator).
+    model's term (Li, thesis, Eq. 2-13c) only; the end value dQ[k+1] sees those at the end of the step
+    (u + h slopes with first-order hold) and is this step's start value at the next step (see
+    :meth:`_start_value`; assigning a new ``x`` array or :meth:`set_state` without the saved end value makes
+    it evaluated again). After the correction the lever angles and pin forces are evaluated at the corrected
+    state (once a step); a lever's locking test within the step itself sees the linear prediction (it acts
+    from the next step, as in the linear simulator). :meth:`get_state` holds what the next step reuses, so a
+    restored run repeats the uninterrupted one bit for bit.
 
     Parameters
     ----------
