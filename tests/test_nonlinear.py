@@ -662,3 +662,29 @@ def test_contact_quantities_of_a_few_wheelsets_equal_the_vectorised_ones():
                 np.testing.assert_allclose(getattr(one, name), b, rtol=0, atol=1e-12 * (np.abs(b).max() + 1e-300))
             assert np.array_equal(one.flange_contact, batch.flange_contact[1])
             assert one.Q == batch.Q
+
+
+def test_the_end_value_of_a_step_sees_the_inputs_at_its_end():
+    # with first-order-hold inputs the contact correction at the end of a step, dQ[k+1], is that of the end
+    # state with the inputs at the end of the step (u + h slopes), so the state rates reported after the
+    # step (xdot, an FMU output) are the linear model's plus the contact correction there. A curve entry
+    # without transition within one 10 ms step (0 -> 1/190 1/m, the turnout of issue 12) changes the
+    # curvature creepage a0 kappa by 3.8e-3; the rates must match to the Newton tolerance (rel. 1e-6 of the
+    # accelerations). (Before issue 12's fast step the end value saw the start inputs: the rates were off by
+    # up to 78 m/s^2 or rad/s^2 here, measured; this test fails on that code.)
+    from vehicle_fmu.nonlinear import ContactCorrection
+    from vehicle_fmu.state_space import force_input_matrix
+
+    v, h, R = 40 * KMH, 0.01, 190.0
+    sim = NonlinearVehicleSimulator(CONV, v, LAM, ContactParameters(), initial_joint_b=FREE)
+    u0, u1 = TrackInputs.straight().vector(), curve_inputs(CONV, R).vector()
+    sim.x = initial_disturbance(CONV, 1e-3)
+    sim.set_input_vector(u0, [0] * 4, [0.0] * 4, (u1 - u0) / h)
+    sim.step(h)
+    rates = sim.xdot.copy()
+    linear_rates = VehicleSimulator.xdot.fget(sim)
+    x, n = sim.x, 17
+    Z = np.stack((x[0:8:2], x[1:8:2], x[n:n + 8:2], x[n + 1:n + 8:2]))
+    dQ = ContactCorrection(sim.wheelset_contact, LAM, v)(Z, u1[0:4], u1[29:33])
+    expected = linear_rates + force_input_matrix(sim.model)[:, np.r_[0:8:2, 1:8:2]] @ dQ.reshape(-1)
+    np.testing.assert_allclose(rates[n:], expected[n:], rtol=0, atol=1e-6 * np.abs(expected[n:]).max())
