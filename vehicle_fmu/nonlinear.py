@@ -400,13 +400,14 @@ class ImplicitContactStepper:
         r = g - F
         if relinearised:
             r += Jr @ z
+        getrf, getrs, j_flat, newton_base = self._getrf, self._getrs, self._j_flat, self._newton_base
         for iteration in range(NEWTON_MAX_ITERATIONS):
-            J_flat[self._j_flat] = J
-            lu, piv, info = self._getrf(self._newton_base - J_full @ SG)
+            J_flat[j_flat] = J
+            lu, piv, info = getrf(newton_base - J_full @ SG)
             if info != 0:
                 raise ModelError(f"the implicit contact step met a singular Newton matrix (h = {self.h:g} s, "
                                  f"speed {correction.speed:g} m/s); try a smaller step")
-            dg = self._getrs(lu, piv, r)[0]
+            dg = getrs(lu, piv, r)[0]
             self._predictor = (lu, piv)
             dz = SG @ dg
             step = max([abs(d) * s for d, s in zip(dz.tolist(), inverse_scale)])
