@@ -11,14 +11,15 @@ Run:  python benchmarks/bench_nonlinear.py [--vehicles conventional model-1-set-
    (vehicle_fmu.nonlinear) against the linear VehicleSimulator.step, as a ratio (best of 5, alternating).
 3. Co-simulation-like vehicle step (issue 12 target: "a nonlinear co-simulation step costs at most 2x a
    linear one"): what the vehicle FMU's step does, set_input_vector(u, commands, forces, slopes) then
-   step(10 ms), with the first-order-hold inputs (values and slopes) the track FMU sends on the default route
-   (track_fmu.track_model.TrackModel: the default scenario's route, FRA class-6 irregularities, seed 1, from
-   20 m, at 80 km/h), for the default scenario's vehicle (Model II Set 2, lambda = 0.2) with joint B free and
-   with it locked (the locked vehicle runs on its flanges through the curve): NonlinearVehicleSimulator with
-   ContactParameters() against the linear VehicleSimulator on the same inputs, whole route, alternating,
-   best of 5. Printed in us a step with the ratio, and the extra cost of the nonlinear step against the
-   whole co-simulation step (master + track + vehicle + controller, ~250 us at 10 ms on this machine, from
-   benchmarks/bench_cosimulation.py) -- the co-simulation-level ratio is (250 + extra) / 250.
+   step(10 ms), with the first-order-hold inputs (values and slopes) the track FMU sends
+   (track_fmu.track_model.TrackModel, FRA class-6 irregularities, seed 1, from 20 m): the default scenario's
+   vehicle (Model II Set 2, lambda = 0.2, joint B free) on the default route at 80 km/h, and the
+   conventional vehicle (lambda = 0.1) through the turnout (R = 190 m without transition) at 40 km/h, where
+   it runs on its flanges: NonlinearVehicleSimulator with ContactParameters() against the linear
+   VehicleSimulator on the same inputs, whole route, alternating, best of 5. Printed in us a step with the
+   ratio, and the extra cost of the nonlinear step against the whole co-simulation step (master + track +
+   vehicle + controller, ~250 us at 10 ms on this machine, from benchmarks/bench_cosimulation.py) -- the
+   co-simulation-level ratio is (250 + extra) / 250.
    ``--cosim-only`` runs this section alone.
 """
 from __future__ import annotations
@@ -44,7 +45,7 @@ from vehicle_fmu.assembly import build_vehicle  # noqa: E402
 from vehicle_fmu.contact import ContactParameters, nonlinear_contact  # noqa: E402
 from vehicle_fmu.nonlinear import NonlinearVehicleIntegrator  # noqa: E402
 from vehicle_fmu.parameters import vehicle_parameters  # noqa: E402
-from vehicle_fmu.time_domain import FREE, LOCKED, VehicleSimulator  # noqa: E402
+from vehicle_fmu.time_domain import FREE, VehicleSimulator  # noqa: E402
 
 
 def step_cost(n_steps=1000, h=2e-3, repeat=5):
@@ -90,17 +91,17 @@ def route_inputs(params, speed, h, route="default", irregularities="fra6", seed=
     return U, S
 
 
-def cosim_step_cost(preset="model-2-set-2", speed=80 * KMH, conicity=0.2, h=0.01, repeat=5, joint_b=FREE,
-                    contact=None):
-    """Best-of-``repeat`` cost of one vehicle-FMU-like step [us] over the default route: linear VehicleSimulator
-    and NonlinearVehicleSimulator alternating on the same first-order-hold inputs (section 3 of the module
+def cosim_step_cost(preset="model-2-set-2", speed=80 * KMH, conicity=0.2, route="default", h=0.01, repeat=5,
+                    joint_b=FREE, contact=None):
+    """Best-of-``repeat`` cost of one vehicle-FMU-like step [us] over ``route``: linear VehicleSimulator and
+    NonlinearVehicleSimulator alternating on the same first-order-hold inputs (section 3 of the module
     docstring); also the nonlinear run's largest wheelset displacement and flange contact share."""
     import numpy as np
 
     from vehicle_fmu.nonlinear import NonlinearVehicleSimulator
 
     params = vehicle_parameters(preset)
-    U, S = route_inputs(params, speed, h)
+    U, S = route_inputs(params, speed, h, route)
     command = 0 if joint_b == FREE else 1
     commands, forces = [command] * 4, [0.0] * 4
     contact = contact or ContactParameters()
@@ -108,29 +109,27 @@ def cosim_step_cost(preset="model-2-set-2", speed=80 * KMH, conicity=0.2, h=0.01
     y_max = flange_steps = 0
     for _ in range(repeat):
         for name in ("linear", "nonlinear"):
+            # (the linear model leaves the track on the turnout's 190 m: no divergence stop, the cost is the same)
             if name == "linear":
-                sim = VehicleSimulator(params, speed, conicity, initial_joint_b=joint_b)
+                sim = VehicleSimulator(params, speed, conicity, initial_joint_b=joint_b, divergence_limit=1.0)
             else:
-                sim = NonlinearVehicleSimulator(params, speed, conicity, contact, initial_joint_b=joint_b)
+                sim = NonlinearVehicleSimulator(params, speed, conicity, contact, initial_joint_b=joint_b,
+                                                divergence_limit=1.0)
             set_inputs, step = sim.set_input_vector, sim.step
             rows = [(U[k], S[k] if S[k].any() else None) for k in range(len(U))]  # as the slave hands them
-            ys = np.empty((len(U), 4)) if name == "nonlinear" else None
+            ys = np.empty((len(U), 4))
             t0 = time.perf_counter()
-            if ys is None:
-                for u, slopes in rows:
-                    set_inputs(u, commands, forces, slopes)
-                    step(h)
-            else:
-                for k, (u, slopes) in enumerate(rows):
-                    set_inputs(u, commands, forces, slopes)
-                    step(h)
-                    ys[k] = sim.x[0:8:2]  # (a view copy, ~0.3 us, in the nonlinear loop only)
+            for k, (u, slopes) in enumerate(rows):
+                set_inputs(u, commands, forces, slopes)
+                step(h)
+                ys[k] = sim.x[0:8:2]  # (a copy of 4 values, in both loops)
             best[name] = min(best[name], (time.perf_counter() - t0) / len(U))
-            if ys is not None:
+            if name == "nonlinear":
                 y_rel = ys - (U[:, 29:33] + h * S[:, 29:33])  # from the track centre: less the alignment
                 y_max = float(np.abs(y_rel).max())
                 flange_steps = int((np.abs(y_rel) > params.flange_clearance).any(axis=1).sum())
-    return {"vehicle": preset, "joint_b": "free" if joint_b == FREE else "locked", "speed_kmh": speed / KMH,
+    return {"vehicle": preset, "route": route, "joint_b": "free" if joint_b == FREE else "locked",
+            "speed_kmh": speed / KMH,
             "conicity": conicity, "steps": len(U), "linear_step_us": best["linear"] * 1e6,
             "nonlinear_step_us": best["nonlinear"] * 1e6, "ratio": best["nonlinear"] / best["linear"],
             "extra_us": (best["nonlinear"] - best["linear"]) * 1e6, "max_wheelset_displacement_mm": y_max * 1e3,
@@ -139,11 +138,11 @@ def cosim_step_cost(preset="model-2-set-2", speed=80 * KMH, conicity=0.2, h=0.01
 
 def print_cosim_costs(figures):
     figures["cosim_step_cost"] = []
-    for joint_b in (FREE, LOCKED):
-        c = cosim_step_cost(joint_b=joint_b)
+    for case in ({}, {"preset": "conventional", "speed": 40 * KMH, "conicity": 0.1, "route": "turnout"}):
+        c = cosim_step_cost(**case)
         figures["cosim_step_cost"].append(c)
         print(f"co-simulation-like vehicle step ({c['vehicle']}, joint B {c['joint_b']}, {c['speed_kmh']:.0f} km/h, "
-              f"lambda {c['conicity']:g}, default route with FOH inputs, {c['steps']} steps of 10 ms): linear "
+              f"lambda {c['conicity']:g}, {c['route']} route with FOH inputs, {c['steps']} steps of 10 ms): linear "
               f"{c['linear_step_us']:.1f} us, nonlinear {c['nonlinear_step_us']:.1f} us, ratio {c['ratio']:.1f}, "
               f"extra {c['extra_us']:.0f} us a step (co-simulation step ~250 us -> x{(250 + c['extra_us']) / 250:.2f}); "
               f"nonlinear run: max |y| {c['max_wheelset_displacement_mm']:.1f} mm, "
