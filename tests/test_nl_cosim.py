@@ -5,6 +5,7 @@
 The physics of the nonlinear contact is tested in tests/test_nonlinear.py; these tests check that the FMU and
 the co-simulation carry the choice through, keep the linear path bit-identical and name bad input."""
 import json
+import re
 import zipfile
 from pathlib import Path
 
@@ -215,6 +216,10 @@ def test_linear_contact_is_bit_identical_to_the_parameter_unset(fmu_dir, tmp_pat
     assert a.summary["contact"] == "linear" and a.summary["max_flange_force_kN"] == 0.0
     assert a.summary["flange_contact_time_s"] > 0  # ... and the summary says so
     assert a.summary["max_derailment_quotient"] is None  # Y/Q followed only with the nonlinear contact
+    assert "nadal_limit" not in a.summary and "max_derailment_quotient_at" not in a.summary
+    at = a.summary["max_abs_lateral_displacement_at"]  # the 15.5 mm of the unlock transient, at 12.5 s
+    assert at["time_s"] == pytest.approx(d["time"][np.argmax(np.abs(d[at["variable"]]))], abs=1e-9)
+    assert 12.0 < at["time_s"] < 13.0
 
 
 @pytest.mark.fmi
@@ -239,6 +244,15 @@ def test_nonlinear_default_scenario_stays_within_the_flange(fmu_dir, tmp_path):
     assert s["max_derailment_quotient"] == pytest.approx(
         max(d[f"vehicle.derailment_quotient_{w}"].max() for w in WHEELSETS), rel=1e-9)
     assert s["max_abs_lateral_displacement_mm"] == pytest.approx(_peak_y(d) * 1e3, rel=1e-9)
+    # where and when each maximum was reached: the first row holding that column's peak (rows at every step)
+    for key, prefix in (("max_derailment_quotient_at", "derailment_quotient_"),
+                        ("max_abs_lateral_displacement_at", "lateral_displacement_")):
+        at = s[key]
+        column = np.abs(d[at["variable"]])
+        assert at["variable"].startswith("vehicle." + prefix)
+        assert at["time_s"] == pytest.approx(d["time"][np.argmax(column)], abs=1e-9), key
+    # Nadal's limit of the run's contact: flange angle 70 deg, mu = 0.3 -> 1.342 (docs/nonlinear-contact.md)
+    assert s["nadal_limit"] == pytest.approx(1.3416, abs=1e-4)
 
 
 @pytest.mark.fmi
@@ -332,6 +346,8 @@ def test_bogie_run_contact_nonlinear_end_to_end(fmu_dir, tmp_path, capsys):
     code, stdout, _ = run_cli(capsys, "run", "--contact", "nonlinear", "--stop-time", "0.5", "--out", str(out),
                               "--overwrite", "--fmu-dir", str(fmu_dir), "--no-progress", "--no-plots")
     assert code in (None, 0) and "nonlinear contact: flange contact" in stdout and "max Y/Q" in stdout
+    assert re.search(r"max Y/Q \d+\.\d{3} \(w[1-4] at \d+\.\d\d s\)", stdout)  # which wheelset and when
+    assert re.search(r"max \|wheelset lateral displacement\| \d+\.\d\d mm \(w[1-4] at \d+\.\d\d s\)", stdout)
 
 
 @pytest.mark.fmi

@@ -182,6 +182,28 @@ def static_wheel_load(params) -> float:
     return (params.m_b + 2.0 * params.m_T + 4.0 * params.m_w) * params.g / 8.0
 
 
+def flange_forces(lateral_displacements, clearance: float, stiffness: float) -> tuple:
+    """Flange force magnitudes and contact flags of wheelsets, F = k_f max(|y| - y_f, 0) (the flange law of
+    :class:`WheelsetContact`), on plain floats (the vehicle FMU evaluates it every step).
+
+    Parameters
+    ----------
+    lateral_displacements : iterable of float
+        Wheelset lateral displacements from the track centre line y [m].
+    clearance : float
+        Flange clearance y_f [m].
+    stiffness : float
+        Flange stiffness k_f [N/m] (0: no flange, e.g. the linear contact; the flags still mark |y| > y_f).
+
+    Returns
+    -------
+    (list of float, list of int)
+        Flange forces [N] and flags (1 beyond the clearance, else 0).
+    """
+    over = [abs(y) - clearance for y in lateral_displacements]
+    return [stiffness * d if d > 0.0 else 0.0 for d in over], [1 if d > 0.0 else 0 for d in over]
+
+
 def nadal_limit(flange_angle: float, friction: float) -> float:
     """Nadal's limit of the derailment quotient Y/Q [-].
 

@@ -55,6 +55,7 @@ class BogieVehicle(ContractSlave):
                 self.values[vr] = int(self.value("initial_joint_b")) if lever is not None else 0
 
     def setup(self):
+        from vehicle_fmu.contact import flange_forces
         from vehicle_fmu.contact_choice import contact_setting
         from vehicle_fmu.nonlinear import NonlinearVehicleSimulator
         from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
@@ -71,6 +72,7 @@ class BogieVehicle(ContractSlave):
                                              initial_joint_b=v("initial_joint_b"),
                                              lock_tolerance=v("lock_tolerance"),
                                              divergence_limit=v("divergence_limit"))
+        self.flange_forces = flange_forces
         self.flange_clearance = float(params.flange_clearance)
         self.flange_stiffness = 0.0 if contact is None else float(contact.flange_stiffness)
         self.built_from = self.parameters()
@@ -93,12 +95,10 @@ class BogieVehicle(ContractSlave):
     def _publish(self, t):
         fast = self.sim.fast_output_values()
         self.fast.write(self.values, fast)
-        # the flange law of vehicle_fmu.contact.WheelsetContact, F = k_f max(|y| - y_f, 0), on the wheelsets'
-        # lateral displacements from the track centre (the first four fast outputs); tests/test_nl_cosim.py
-        # checks it against the simulator's contact_quantities()
-        over = [abs(y) - self.flange_clearance for y in fast[:4]]
-        self.flange_outputs.write(self.values, [self.flange_stiffness * d if d > 0.0 else 0.0 for d in over]
-                                  + [1 if d > 0.0 else 0 for d in over])
+        # the flange law on the wheelsets' lateral displacements from the track centre (the first four fast
+        # outputs); tests/test_nl_cosim.py checks it against the simulator's contact_quantities()
+        force, flag = self.flange_forces(fast[:4], self.flange_clearance, self.flange_stiffness)
+        self.flange_outputs.write(self.values, force + flag)
         self.values[self.vr["distance"]] = self.value("start_distance") + self.value("speed") * t
         self.mark_stale()
 

@@ -272,7 +272,7 @@ def cmd_run(args):
     if not args.no_plots:
         from bogie.cosim.plots import plot_run
 
-        plot_run(result.csv_path, out, flange_clearance=0.005)
+        plot_run(result.csv_path, out, nadal_limit=result.summary.get("nadal_limit"))
     summary = result.summary
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
@@ -281,14 +281,20 @@ def cmd_run(args):
     print(f"co-simulated {summary['simulated_time_s']:.3f} s in {summary['wall_time_s']:.1f} s "
           f"({summary['real_time_factor']:.1f}x real time in the stepping loop), {summary['steps']} steps of "
           f"{summary['step_size_s']:g} s, {summary.get('input_hold', 'zero-order')} hold")
+    def where(key):  # " (w3 at 12.470 s)" from the summary's KEY_at entry
+        at = summary.get(key)
+        return "" if not at else f" ({at['variable'].rsplit('_', 1)[-1]} at {at['time_s']:.2f} s)"
+
     if "max_abs_lateral_displacement_mm" in summary:
-        print(f"max |wheelset lateral displacement| {summary['max_abs_lateral_displacement_mm']:.2f} mm, "
-              f"max |attack angle| {summary['max_abs_attack_angle_mrad']:.3f} mrad")
+        print(f"max |wheelset lateral displacement| {summary['max_abs_lateral_displacement_mm']:.2f} mm"
+              f"{where('max_abs_lateral_displacement_at')}, max |attack angle| "
+              f"{summary['max_abs_attack_angle_mrad']:.3f} mrad{where('max_abs_attack_angle_at')}")
     if "flange_contact_time_s" in summary:
         quotient = summary["max_derailment_quotient"]
         print(f"{summary.get('contact', 'linear')} contact: flange contact {summary['flange_contact_time_s']:.2f} s "
               f"(any wheelset beyond the flange clearance), max flange force {summary['max_flange_force_kN']:.2f} "
-              f"kN, " + ("Y/Q not followed (linear contact)" if quotient is None else f"max Y/Q {quotient:.3f}"))
+              f"kN, " + ("Y/Q not followed (linear contact)" if quotient is None else
+                         f"max Y/Q {quotient:.3f}{where('max_derailment_quotient_at')}"))
     for c in summary.get("mode_changes", []):
         print(f"  t = {c['time_s']:8.3f} s  {c['variable']}: {c['from']} -> {c['to']}")
     print(f"results: {result.csv_path}, {result.summary_path}" + ("" if args.no_plots else f", plots in {out}"))

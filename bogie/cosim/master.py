@@ -156,8 +156,9 @@ class Master:
         Variables recorded in the CSV; default every Real/Integer output but the first-order-hold slopes
         (:data:`bogie_core.names.SLOPE_PREFIX`).
     monitor : list of "component.variable", optional
-        Fetched every step: the summary gets ``max_abs`` (the largest absolute value of each monitored Real) and
-        ``changes`` (time, variable, from, to of each monitored Integer).
+        Fetched every step: the summary gets ``max_abs`` (the largest absolute value of each monitored Real),
+        ``max_abs_time_s`` (the time [s] it was first reached) and ``changes`` (time, variable, from, to of
+        each monitored Integer).
     summarise : callable, optional
         ``summarise(summary) -> dict`` of further summary entries (also after a failed run), merged into the
         summary before it is written.
@@ -276,7 +277,8 @@ class Master:
         summary["loop_wall_time_s"] = loop_wall
         summary["real_time_factor"] = (n_done * h / loop_wall) if loop_wall > 0 else None
         if loop is not None:
-            summary.update({"max_abs": loop.monitor.peaks(), "changes": loop.monitor.changes})
+            summary.update({"max_abs": loop.monitor.peaks(), "max_abs_time_s": loop.monitor.peak_times(),
+                            "changes": loop.monitor.changes})
         if self.summarise is not None:
             summary.update(self.summarise(summary))
         if csv_file is not None:

@@ -43,12 +43,13 @@ def _shade_flange_contact(ax, intervals):
         ax.axvspan(a, b, color="orange", alpha=0.3, lw=0, label="flange contact (any wheelset)" if k == 0 else None)
 
 
-def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
+def plot_run(csv_path, out_dir, flange_clearance=0.005, nadal_limit=None) -> list:
     """Write wheelsets.png, attack_angles.png, levers.png, accelerations.png and flange.png; returns their paths.
 
     The intervals with any wheelset in flange contact (the ``flange_contact_w*`` outputs) are shaded on the
     wheelset, attack-angle and flange plots; flange.png shows the flange forces [kN] and the derailment
-    quotients Y/Q of the wheelsets (a run without those outputs writes it with what it has).
+    quotients Y/Q of the wheelsets with ``nadal_limit`` [-] (the run summary's ``nadal_limit``) as a line (a run
+    without those outputs writes it with what it has).
     """
     import matplotlib
 
@@ -129,6 +130,8 @@ def plot_run(csv_path, out_dir, flange_clearance=0.005) -> list:
         if key in d:
             axq.plot(x, d[key], lw=0.8, label=f"wheelset {i}")
     ax.set_ylabel("flange force [kN]"), ax.grid(True)
+    if nadal_limit is not None:
+        axq.axhline(nadal_limit, color="r", ls="--", lw=1, label=f"Nadal limit {nadal_limit:.3f}")
     axq.set_xlabel(xlabel), axq.set_ylabel("derailment quotient Y/Q [-]"), axq.grid(True)
     for a in (ax, axq):
         if a.get_legend_handles_labels()[0]:

@@ -417,20 +417,30 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
     mx, changes = summary.get("max_abs", {}), summary.get("changes", [])
     out = {"mode_changes": [c for c in changes if belongs(c["variable"], "controller", "mode_")],
            "joint_b_changes": [c for c in changes if belongs(c["variable"], "vehicle", "jointB_state_")]}
-    for key, prefix, unit in (("max_abs_lateral_displacement_mm", "lateral_displacement_", MM),
-                              ("max_abs_attack_angle_mrad", "attack_angle_", MRAD)):
-        peaks = [v for k, v in mx.items() if belongs(k, "vehicle", prefix)]
-        if peaks:
-            out[key] = max(peaks) / unit
+    times = summary.get("max_abs_time_s", {})
+
+    def largest(prefix, key, unit):  # the largest peak of the vehicles' outputs named prefix*, and where/when
+        peaks = [(v, k) for k, v in mx.items() if belongs(k, "vehicle", prefix)]
+        if not peaks:
+            return False
+        value, name = max(peaks)
+        out[key] = value / unit
+        if name in times:
+            out[key.rsplit("_", 1)[0] + "_at" if key.endswith(("_mm", "_mrad", "_kN")) else key + "_at"] = {
+                "time_s": times[name], "variable": name}
+        return True
+
+    largest("lateral_displacement_", "max_abs_lateral_displacement_mm", MM)
+    largest("attack_angle_", "max_abs_attack_angle_mrad", MRAD)
     flags = sorted({k for k in mx if belongs(k, "vehicle", "flange_force_")})
     if flags:
         start = summary.get("start_time_s", 0.0)
         out["flange_contact_time_s"] = flange_contact_time(
             [c for c in changes if belongs(c["variable"], "vehicle", "flange_contact_")], start,
             start + summary.get("simulated_time_s", 0.0))
-        out["max_flange_force_kN"] = max(mx[k] for k in flags) / KN
-        quotients = [v for k, v in mx.items() if belongs(k, "vehicle", "derailment_quotient_")]
-        out["max_derailment_quotient"] = max(quotients) if quotients else None
+        largest("flange_force_", "max_flange_force_kN", KN)
+        if not largest("derailment_quotient_", "max_derailment_quotient", 1.0):
+            out["max_derailment_quotient"] = None
     return out
 
 
@@ -511,10 +521,30 @@ def run_system(system, out_dir, **master_options):
         raise SystemDescriptionError(problems, f"system {system.name!r}")
     hold = input_hold(system)
     contact = contact_models(system, interfaces)
+    limit = nadal_limit_of(system, interfaces)
+    extra = {"input_hold": hold, **({"contact": contact} if contact is not None else {}),
+             **({"nadal_limit": limit} if limit is not None else {})}
     return Master(system, out_dir, monitor=vehicle_monitor(system, interfaces),
-                  summarise=lambda summary: {**vehicle_summary(summary, interfaces), "input_hold": hold,
-                                             **({"contact": contact} if contact is not None else {})},
+                  summarise=lambda summary: {**vehicle_summary(summary, interfaces), **extra},
                   **master_options).run()
+
+
+def nadal_limit_of(system, interfaces=None):
+    """Nadal's Y/Q limit [-] of the vehicles of ``system`` with the nonlinear contact (the lowest, if their
+    flange angles or friction differ; :func:`vehicle_fmu.contact.nadal_limit`); None without one.
+
+    The parameters were checked before (:func:`system_parameter_problems`)."""
+    from vehicle_fmu.contact import nadal_limit
+    from vehicle_fmu.contact_choice import contact_setting
+
+    interfaces = component_interfaces(system) if interfaces is None else interfaces
+    limits = []
+    for c in system.components:
+        if interfaces.get(c.name) == "vehicle":
+            contact, _ = contact_setting(c.parameters)
+            if contact is not None:
+                limits.append(nadal_limit(contact.flange_angle, contact.friction))
+    return min(limits) if limits else None
 
 
 def contact_models(system, interfaces=None):

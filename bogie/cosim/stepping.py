@@ -191,11 +191,13 @@ class Monitor:
         # contiguous slices of the Real buffer holding the monitored values, with their peak arrays
         self._slices = []
         self.peak = np.zeros(len(pos))
+        self.peak_time = np.full(len(pos), np.nan)  # time of each peak [s] (its first occurrence)
         j = 0
         for _, grp in itertools.groupby(enumerate(pos), key=lambda e: e[1] - e[0]):
             grp = list(grp)
             a, b = grp[0][1], grp[-1][1] + 1
-            self._slices.append((plan.views["Real"][a:b], self.peak[j:j + b - a], np.empty(b - a)))
+            self._slices.append((plan.views["Real"][a:b], self.peak[j:j + b - a], np.empty(b - a),
+                                 self.peak_time[j:j + b - a], np.empty(b - a, dtype=bool)))
             j += b - a
         self._discrete = []  # (type, buffer, view, [(position, name)])
         for type_ in ("Integer", "Boolean"):
@@ -205,11 +207,19 @@ class Monitor:
                 buf = plan.buffers[type_]
                 self._discrete.append([buf, None, plan.views[type_], sorted(items)])  # None: no sample yet
         self.changes = []
+        self._first = True
 
     def update(self, t):
         """Fold the current buffer values in (t [s]: the time of the values)."""
-        for view, peak, tmp in self._slices:
-            np.maximum(peak, np.abs(view, out=tmp), out=peak)
+        for view, peak, tmp, peak_time, rising in self._slices:
+            np.abs(view, out=tmp)
+            np.greater(tmp, peak, out=rising)
+            if rising.any():  # a new peak (or the first sample): keep its value and time
+                peak[rising] = tmp[rising]
+                peak_time[rising] = t
+        if self._first:
+            self.peak_time[np.isnan(self.peak_time)] = t  # outputs that stay 0: their peak is at the start
+            self._first = False
         for entry in self._discrete:
             now = bytes(entry[0])
             if now != entry[1]:
@@ -230,6 +240,10 @@ class Monitor:
     def peaks(self) -> dict:
         """{"component.variable": peak |value|} of the monitored Real outputs."""
         return dict(zip(self.real_names, self.peak.tolist()))
+
+    def peak_times(self) -> dict:
+        """{"component.variable": time [s] at which its peak |value| was first reached}."""
+        return dict(zip(self.real_names, (round(t, 9) for t in self.peak_time.tolist())))
 
 
 class Recorder:
