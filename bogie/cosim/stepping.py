@@ -187,18 +187,13 @@ class Monitor:
                 if ("Real", c, v) in plan.positions]
         real.sort()
         self.real_names = [name for _, name in real]
-        pos = [p for p, _ in real]
-        # contiguous slices of the Real buffer holding the monitored values, with their peak arrays
-        self._slices = []
-        self.peak = np.zeros(len(pos))
-        self.peak_time = np.full(len(pos), np.nan)  # time of each peak [s] (its first occurrence)
-        j = 0
-        for _, grp in itertools.groupby(enumerate(pos), key=lambda e: e[1] - e[0]):
-            grp = list(grp)
-            a, b = grp[0][1], grp[-1][1] + 1
-            self._slices.append((plan.views["Real"][a:b], self.peak[j:j + b - a], np.empty(b - a),
-                                 self.peak_time[j:j + b - a], np.empty(b - a, dtype=bool)))
-            j += b - a
+        # the monitored values gathered from the Real buffer in one call, with their peaks and peak times
+        self._view = plan.views["Real"]
+        self._positions = np.array([p for p, _ in real], dtype=np.intp)
+        n = len(real)
+        self.peak = np.zeros(n)
+        self.peak_time = np.zeros(n)  # time [s] of each peak (its first occurrence; the start for a 0 output)
+        self._values, self._rising = np.empty(n), np.empty(n, dtype=bool)
         self._discrete = []  # (type, buffer, view, [(position, name)])
         for type_ in ("Integer", "Boolean"):
             items = [(plan.positions[(type_, c, v)], f"{c}.{v}") for c, v in monitored
@@ -211,15 +206,16 @@ class Monitor:
 
     def update(self, t):
         """Fold the current buffer values in (t [s]: the time of the values)."""
-        for view, peak, tmp, peak_time, rising in self._slices:
-            np.abs(view, out=tmp)
-            np.greater(tmp, peak, out=rising)
-            if rising.any():  # a new peak (or the first sample): keep its value and time
-                peak[rising] = tmp[rising]
-                peak_time[rising] = t
+        values, rising = self._values, self._rising
+        self._view.take(self._positions, out=values)
+        np.abs(values, out=values)
+        np.greater(values, self.peak, out=rising)
         if self._first:
-            self.peak_time[np.isnan(self.peak_time)] = t  # outputs that stay 0: their peak is at the start
+            self.peak_time[:] = t
             self._first = False
+        if rising.any():  # a new peak: keep its value and time
+            self.peak[rising] = values[rising]
+            self.peak_time[rising] = t
         for entry in self._discrete:
             now = bytes(entry[0])
             if now != entry[1]:
