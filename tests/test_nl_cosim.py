@@ -164,9 +164,11 @@ def test_slave_flange_outputs_follow_the_contact_model(contact):
         Y = s.get_real([s.vr[f"lateral_wheel_force_{w}"] for w in WHEELSETS])
         Q = s.get_real([s.vr[f"vertical_wheel_force_{w}"] for w in WHEELSETS])
         q = s.get_real([s.vr[f"derailment_quotient_{w}"] for w in WHEELSETS])
-        np.testing.assert_array_equal(Y, np.maximum(f.Y_left, f.Y_right))
-        np.testing.assert_array_equal(q, f.derailment_quotient)
-        assert Q == [f.Q] * 4 and f.Q > 4e4  # the static wheel load of Model II (~42.9 kN)
+        # the linear contact's closed form (NonlinearVehicleSimulator.wheel_forces) against the general law:
+        # rounding only (1e-12 relative)
+        np.testing.assert_allclose(Y, np.maximum(f.Y_left, f.Y_right), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(q, f.derailment_quotient, rtol=1e-12, atol=1e-14)
+        assert Q == pytest.approx([f.Q] * 4, rel=1e-15) and f.Q > 4e4  # the static wheel load (~42.9 kN)
         seen_contact |= any(flags)
     assert seen_contact
     if contact == 1:  # the linear model has no flange: the flag says where it is outside its validity

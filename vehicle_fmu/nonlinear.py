@@ -73,6 +73,7 @@ from .contact import (
     WheelsetContact,
     linear_contact,
     nonlinear_contact,
+    static_wheel_load,
 )
 from .state_space import discretise_foh, force_input_matrix, state_matrix
 from .time_domain import INPUT_VECTOR_SLICES, VehicleSimulator
@@ -622,6 +623,7 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
         self._steppers = {}
+        self._static_wheel_load = None  # Q [N] of wheel_forces() with the linear contact, computed once
         self._levers_deferred = False
         self._dQ = np.zeros((2, 4))
         # what the last step's end value dQ[k+1] was evaluated at (see _start_value); None: not reusable
@@ -744,6 +746,24 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         n = N_DOF
         x = self.x
         return wc.forces(x[0:8:2] - alignment, x[1:8:2], x[n:n + 8:2], x[n + 1:n + 8:2], self.speed, curvature)
+
+    def wheel_forces(self):
+        """The lateral force Y [N] of each wheelset's flanging wheel on its rail (the larger outward one:
+        ``max(Y_left, Y_right)`` of :meth:`contact_quantities`) and the vertical wheel force Q [N].
+
+        With the linear contact in closed form (the vehicle FMU asks at every recorded row): conical wheels,
+        linear creep and no flange give Y_left, Y_right = -+ F_y + Q lambda with F_y = -f22 xi_y, so
+        Y = f22 |xi_y| + Q lambda, xi_y = y'/v - psi (:class:`vehicle_fmu.contact.WheelsetContact`).
+        """
+        if self.wheelset_contact is None:
+            x, n = self.x, N_DOF
+            Q = self._static_wheel_load
+            if Q is None:
+                Q = self._static_wheel_load = static_wheel_load(self.params)
+            xi_y = x[n:n + 8:2] / self.speed - x[1:8:2]
+            return self.params.f22 * np.abs(xi_y) + Q * self.conicity, Q
+        f = self.contact_quantities()
+        return np.maximum(f.Y_left, f.Y_right), f.Q
 
     def get_state(self) -> dict:
         state = super().get_state()

@@ -104,9 +104,8 @@ class BogieVehicle(ContractSlave):
 
     def refresh(self):
         self.full.write(self.values, self.sim.output_values())  # joint-B states as ints
-        f = self.sim.contact_quantities()
-        Y = np.maximum(f.Y_left, f.Y_right)  # the flanging wheel's (the larger outward force)
-        self.wheel_forces.write(self.values, Y.tolist() + [float(f.Q)] * len(WHEELSETS) + (Y / f.Q).tolist())
+        Y, Q = self.sim.wheel_forces()  # the flanging wheel's (the larger outward force)
+        self.wheel_forces.write(self.values, Y.tolist() + [float(Q)] * len(WHEELSETS) + (Y / Q).tolist())
 
     def physics_state(self):
         return None if self.sim is None else self.sim.get_state()
