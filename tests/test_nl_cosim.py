@@ -349,6 +349,11 @@ def test_bogie_run_contact_nonlinear_end_to_end(fmu_dir, tmp_path, capsys):
                               "--overwrite", "--fmu-dir", str(fmu_dir), "--no-progress", "--no-plots")
     assert code in (None, 0) and "nonlinear contact: flange contact" in stdout and "max Y/Q" in stdout
     assert re.search(r"max Y/Q \d+\.\d{3} \(w[1-4] at \d+\.\d\d s\)", stdout)  # which wheelset and when
+    # the linear contact has no flange: the time beyond the clearance is reported as outside its validity
+    code, stdout, _ = run_cli(capsys, "run", "--stop-time", "0.5", "--out", str(out), "--overwrite", "--fmu-dir",
+                              str(fmu_dir), "--no-progress", "--no-plots")
+    assert code in (None, 0) and "linear contact: beyond the flange clearance 0.00 s" in stdout
+    assert "Y/Q" not in stdout
     assert re.search(r"max \|wheelset lateral displacement\| \d+\.\d\d mm \(w[1-4] at \d+\.\d\d s\)", stdout)
 
 

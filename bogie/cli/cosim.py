@@ -291,10 +291,15 @@ def cmd_run(args):
               f"{summary['max_abs_attack_angle_mrad']:.3f} mrad{where('max_abs_attack_angle_at')}")
     if "flange_contact_time_s" in summary:
         quotient = summary["max_derailment_quotient"]
-        print(f"{summary.get('contact', 'linear')} contact: flange contact {summary['flange_contact_time_s']:.2f} s "
-              f"(any wheelset beyond the flange clearance), max flange force {summary['max_flange_force_kN']:.2f} "
-              f"kN, " + ("Y/Q not followed (linear contact)" if quotient is None else
-                         f"max Y/Q {quotient:.3f}{where('max_derailment_quotient_at')}"))
+        if summary.get("contact", "linear") == "linear":  # no flange in the model: the flag marks its validity
+            print(f"linear contact: beyond the flange clearance {summary['flange_contact_time_s']:.2f} s (the "
+                  "linear model has no flange: outside its validity there; --contact nonlinear has one)")
+        else:
+            print(f"{summary['contact']} contact: flange contact {summary['flange_contact_time_s']:.2f} s (any "
+                  f"wheelset beyond the flange clearance), max flange force {summary['max_flange_force_kN']:.2f} kN"
+                  f"{where('max_flange_force_at') if summary['max_flange_force_kN'] > 0 else ''}, "
+                  + ("Y/Q not followed" if quotient is None else
+                     f"max Y/Q {quotient:.3f}{where('max_derailment_quotient_at')}"))
     for c in summary.get("mode_changes", []):
         print(f"  t = {c['time_s']:8.3f} s  {c['variable']}: {c['from']} -> {c['to']}")
     print(f"results: {result.csv_path}, {result.summary_path}" + ("" if args.no_plots else f", plots in {out}"))
