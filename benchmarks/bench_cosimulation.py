@@ -65,6 +65,21 @@ def timed_run(system, out_dir):
             "step_size_s": res.summary["step_size_s"], "input_hold": res.summary["input_hold"]}
 
 
+def interleaved_best(configs, repeat, tmp):
+    """Each configuration once per round, ``repeat`` rounds; the best round of each, with its real-time factor
+    and cost per step [us]."""
+    best = {}
+    for r in range(repeat):
+        for label, system in configs.items():
+            m = timed_run(system, tmp / f"out_{label}_{r}")
+            if label not in best or m["loop_s"] < best[label]["loop_s"]:
+                best[label] = m
+    for m in best.values():
+        m["real_time_factor"] = m["simulated_s"] / m["loop_s"]
+        m["us_per_step"] = 1e6 * m["loop_s"] / m["steps"]
+    return best
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stop-time", type=float, default=None, help="simulated time [s] (default: the whole route)")
@@ -92,15 +107,7 @@ def main(argv=None):
             system = replace(system, stop_time=args.stop_time)
         configs[label] = system
         configs[f"{label}-noop"] = noop_of(system)
-    best = {}
-    for r in range(args.repeat):
-        for label, system in configs.items():
-            m = timed_run(system, tmp / f"out_{label}_{r}")
-            if label not in best or m["loop_s"] < best[label]["loop_s"]:
-                best[label] = m
-    for m in best.values():
-        m["real_time_factor"] = m["simulated_s"] / m["loop_s"]
-        m["us_per_step"] = 1e6 * m["loop_s"] / m["steps"]
+    best = interleaved_best(configs, args.repeat, tmp)
     result = {"configurations": best, "output_interval_s": OUTPUT_INTERVAL, "repeat": args.repeat,
               "ratio_to_noop": best["default"]["loop_s"] / best["default-noop"]["loop_s"],
               "ratio_to_noop_old": best["old-1ms"]["loop_s"] / best["old-1ms-noop"]["loop_s"],
@@ -156,15 +163,7 @@ def contact_benchmark(args):
         configs[label] = system
     configs["linear-noop"] = replace(configs["linear"], components=tuple(
         replace(c, fmu_path=str(noop[c.name]), parameters={}) for c in configs["linear"].components))
-    best = {}
-    for r in range(args.repeat):
-        for label, system in configs.items():
-            m = timed_run(system, tmp / f"out_{label}_{r}")
-            if label not in best or m["loop_s"] < best[label]["loop_s"]:
-                best[label] = m
-    for m in best.values():
-        m["real_time_factor"] = m["simulated_s"] / m["loop_s"]
-        m["us_per_step"] = 1e6 * m["loop_s"] / m["steps"]
+    best = interleaved_best(configs, args.repeat, tmp)
     ratio = best["nonlinear"]["loop_s"] / best["linear"]["loop_s"]
     result = {"configurations": best, "output_interval_s": OUTPUT_INTERVAL, "repeat": args.repeat,
               "nonlinear_over_linear": ratio, "targets": {"nonlinear_over_linear_max": 2.0}}
