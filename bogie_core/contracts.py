@@ -214,6 +214,9 @@ TRACK = tuple(
         _p("irregularities", "String", "", "track irregularity PSD: none, thesis (Table 2.3) or fra1..fra6", "fra6"),
         _p("seed", "Integer", "", "seed of the irregularity synthesis", 1),
         _p("irregularity_scale", "Real", "1", "factor on the synthesised irregularities", 1.0),
+        _p("irregularity_lead_in", "Real", "m", "length over which the irregularities rise from zero to full size "
+           "(raised cosine from the leading wheelset's position at the start time: the vehicle starts on the design "
+           "track); 0: at full size from the start", 0.0),
         _p("speed", "Real", "m/s", "vehicle speed", 30.0),
         _p("start_distance", "Real", "m", "arc length of the carbody centre at t = 0", 20.0),
         _p("a", "Real", "m", "half wheelset base of the vehicle", 1.25),

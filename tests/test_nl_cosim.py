@@ -189,7 +189,8 @@ def test_cli_contact_parameters_need_the_nonlinear_contact(capsys, tmp_path):
                        (("--set", "flange_stiffness=2e7"), "flange_stiffness: parameter(s) of the nonlinear contact"),
                        (("--contact", "nonlinear", "--friction", "0"), "--friction: must be a finite number > 0"),
                        (("--contact", "nonlinear", "--friction", "0.3", "--set", "friction=0.4"),
-                        "--friction and --set friction=... both given")):
+                        "--friction and --set friction=... both given"),
+                       (("--irregularity-lead-in", "-5"), "--irregularity-lead-in must be a finite number >= 0")):
         code, _, err = run_cli(capsys, "run", "--out", str(tmp_path / "out"), "--fmu-dir", str(tmp_path / "fmus"),
                                *argv)
         assert code == 2 and part in err, (argv, err)
@@ -255,6 +256,23 @@ def test_nonlinear_default_scenario_stays_within_the_flange(fmu_dir, tmp_path):
         assert at["time_s"] == pytest.approx(d["time"][np.argmax(column)], abs=1e-9), key
     # Nadal's limit of the run's contact: flange angle 70 deg, mu = 0.3 -> 1.342 (docs/nonlinear-contact.md)
     assert s["nadal_limit"] == pytest.approx(1.3416, abs=1e-4)
+
+
+@pytest.mark.fmi
+def test_irregularity_lead_in_removes_the_start_transient(fmu_dir, tmp_path):
+    # the default scenario starts wheelset 3 4.57 mm off the irregular rails' centre line, where the tread's
+    # contact angle gives Y/Q = tan(57 deg) = 1.54 at t = 0 (README, "both contact models side by side"); with a
+    # 50 m lead-in of the irregularities every wheelset starts on the track centre (0 m exactly) and the
+    # largest Y/Q of the first 13 s comes later and stays below Nadal's limit (1.342)
+    res = run_system(default_scenario(fmu_dir, stop_time=13.0, contact="nonlinear", irregularity_lead_in=50.0),
+                     tmp_path / "lead", output_interval=0.01, progress=False)
+    s, d = res.summary, read_results(res.csv_path)
+    assert s["status"] == "completed"
+    for w in WHEELSETS:
+        assert d[f"vehicle.lateral_displacement_{w}"][0] == 0.0
+    assert s["max_derailment_quotient_at"]["time_s"] > 1.0
+    assert s["max_derailment_quotient"] < s["nadal_limit"]
+    assert _peak_y(d) < CLEARANCE
 
 
 @pytest.mark.fmi

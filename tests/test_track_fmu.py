@@ -185,6 +185,35 @@ def test_irregularities_equal_the_field_at_the_wheelset_distances():
             assert abs(o[f"crosslevel_{w}"] - scale * exact_c) <= scale * bounds[1]
 
 
+def test_irregularity_lead_in_starts_the_vehicle_on_the_design_track():
+    # issue 12 (the start transient of the nonlinear runs): with irregularity_lead_in = L the irregularities
+    # rise as (1 - cos(pi xi))/2, xi = (s - s_lead0)/L, from the leading wheelset's start position s_lead0:
+    # zero at every wheelset at t = 0 (exactly), the unramped values bit for bit once s >= s_lead0 + L
+    # (weight exactly 1), in between the ramp's weight times them (1e-15 m); 0 is the unramped track
+    v, lead_in = 20.0, 50.0
+    p = {"route": "default", "irregularities": "fra6", "seed": 1, "speed": v, "start_distance": 20.0}
+    full, ramped = TrackModel(p), TrackModel({**p, "irregularity_lead_in": lead_in})
+    assert TrackModel({**p, "irregularity_lead_in": 0.0}).outputs(3.0) == full.outputs(3.0)
+    xs = body_offsets(8.75, 1.25)
+    s_lead0 = 20.0 + xs["w1"]
+    o0 = ramped.outputs(0.0)
+    for w in WHEELSETS:
+        assert o0[f"alignment_{w}"] == 0.0 and o0[f"crosslevel_{w}"] == 0.0
+    assert max(abs(full.outputs(0.0)[f"alignment_{w}"]) for w in WHEELSETS) > 1e-3  # what it removes
+    for t in np.arange(0.0, 8.0, 0.05):
+        a, b = full.outputs(t), ramped.outputs(t)
+        for w in WHEELSETS:
+            xi = min(max((20.0 + v * t + xs[w] - s_lead0) / lead_in, 0.0), 1.0)
+            weight = 0.5 * (1.0 - math.cos(math.pi * xi))
+            for q in ("alignment", "crosslevel"):
+                if xi == 1.0:
+                    assert b[f"{q}_{w}"] == a[f"{q}_{w}"]
+                else:
+                    assert b[f"{q}_{w}"] == pytest.approx(weight * a[f"{q}_{w}"], abs=1e-15)
+    with pytest.raises(ParameterError, match=r"parameter irregularity_lead_in: must be >= 0, got -1"):
+        TrackModel({**p, "irregularity_lead_in": -1.0})
+
+
 def test_eager_and_lazy_tabulation_give_identical_outputs():
     # stop time known (tables built at initialisation) or not (built chunk by chunk when
     # reached): bit-identical outputs, because the chunks sit on one global grid.

@@ -100,6 +100,12 @@ class _ChunkedIrregularities:
         self.field = field
         self.scale = float(scale)
         self.chunks = {}
+        self.lead_in = None  # (s_start [m], length [m]) of the raised-cosine lead-in, or None
+
+    def set_lead_in(self, s_start: float, length: float):
+        """Irregularities rising from zero at arc length ``s_start`` to full size ``length`` [m] later, as
+        (1 - cos(pi xi)) / 2 with xi = (s - s_start) / length in [0, 1] (zero behind ``s_start``); length 0: none."""
+        self.lead_in = (float(s_start), float(length)) if length > 0 else None
 
     def chunk(self, k: int):
         f = self.chunks.get(k)
@@ -125,7 +131,11 @@ class _ChunkedIrregularities:
             f = self.chunk(int(k))
             ali[m] = f.alignment(s[m])
             cro[m] = f.crosslevel(s[m])
-        return self.scale * ali, self.scale * cro
+        if self.lead_in is None:
+            return self.scale * ali, self.scale * cro
+        s_start, length = self.lead_in
+        weight = self.scale * 0.5 * (1.0 - np.cos(np.pi * np.clip((s - s_start) / length, 0.0, 1.0)))
+        return weight * ali, weight * cro
 
 
 class TrackModel:
@@ -157,11 +167,12 @@ class TrackModel:
         for name in ("speed", "a", "l0", "min_wavelength", "max_wavelength", "g", "communication_step"):
             if not _finite(p[name]) or p[name] <= 0:
                 problems.append(f"parameter {name}: must be a finite number > 0, got {p[name]!r}")
-        for name in ("start_distance", "irregularity_scale", "preview_distance"):
+        for name in ("start_distance", "irregularity_scale", "preview_distance", "irregularity_lead_in"):
             if not _finite(p[name]):
                 problems.append(f"parameter {name}: must be a finite number, got {p[name]!r}")
-        if _finite(p["preview_distance"]) and p["preview_distance"] < 0:
-            problems.append(f"parameter preview_distance: must be >= 0, got {p['preview_distance']!r}")
+        for name in ("preview_distance", "irregularity_lead_in"):
+            if _finite(p[name]) and p[name] < 0:
+                problems.append(f"parameter {name}: must be >= 0, got {p[name]!r}")
         if _finite(p["a"]) and _finite(p["l0"]) and p["a"] > 0 and p["l0"] <= p["a"]:
             problems.append(f"parameter l0: half bogie-pivot distance must be > a = {p['a']!r}, got {p['l0']!r}")
         if (_finite(p["min_wavelength"]) and _finite(p["max_wavelength"]) and p["min_wavelength"] > 0
@@ -203,6 +214,8 @@ class TrackModel:
         self.start_time = float(start_time)
         self.stop_time = None if stop_time is None else float(stop_time)
         if self.irregularities is not None:
+            self.irregularities.set_lead_in(self.distance(self.start_time) + self.x_wheelsets.max(),
+                                            float(p["irregularity_lead_in"]))
             t_end = self.start_time if self.stop_time is None else self.stop_time
             self.irregularities.ensure(self.distance(self.start_time) + self.x_wheelsets.min(),
                                        self.distance(t_end) + self.x_wheelsets.max())

@@ -54,6 +54,10 @@ def add_commands(sub):
         p.add_argument("--route", help="route name or JSON (default: 'default')")
         p.add_argument("--irregularities", help="none, thesis, fra1..fra6 (default fra6)")
         p.add_argument("--seed", type=int, help="irregularity seed (default 1)")
+        p.add_argument("--irregularity-lead-in", type=float, metavar="M",
+                       help="length [m] over which the irregularities rise from zero to full size from the leading "
+                            "wheelset's start position, so that the vehicle starts on the design track (default 0: "
+                            "at full size from the start)")
         p.add_argument("--stop-time", type=float, help="stop time [s] (default: end of the route)")
         p.add_argument("--step-size", type=float, help="communication step [s] (default 0.01, with first-order-hold "
                                                        "track inputs; 0.001 is the former 1 ms mode)")
@@ -96,7 +100,8 @@ def _ensure_fmus(fmu_dir):
 OPTION_LABELS = {"speed": "--speed-kmh", "conicity": "--conicity", "preset": "--vehicle", "overrides": "--set",
                  "seed": "--seed", "step_size": "--step-size", "stop_time": "--stop-time",
                  "output_interval": "--output-interval", "contact": "--contact", "friction": "--friction",
-                 "contact_overrides": "--set", "contact_substeps": "--contact-substeps"}
+                 "contact_overrides": "--set", "contact_substeps": "--contact-substeps",
+                 "irregularity_lead_in": "--irregularity-lead-in"}
 
 
 def _split_set(text: str) -> tuple:
@@ -162,7 +167,8 @@ def _changes(args) -> dict:
         changes["overrides"] = vehicle_set
     if args.speed_kmh is not None:
         changes["speed"] = args.speed_kmh * KMH
-    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold"):
+    for key in ("conicity", "route", "irregularities", "seed", "stop_time", "step_size", "algorithm", "input_hold",
+                "irregularity_lead_in"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.controller:

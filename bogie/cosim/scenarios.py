@@ -77,8 +77,8 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
                     speed=DEFAULT_SPEED, conicity=0.2, preset="model-2-set-2", overrides="", controller="curve-detection",
                     start_distance=20.0, stop_time=None, step_size=DEFAULT_STEP_SIZE, algorithm="jacobi",
                     input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, contact="linear", friction=None,
-                    contact_overrides="", contact_substeps=None, track_extra=None, vehicle_extra=None,
-                    controller_extra=None):
+                    contact_overrides="", contact_substeps=None, irregularity_lead_in=0.0, track_extra=None,
+                    vehicle_extra=None, controller_extra=None):
     """A track + vehicle + controller system with the contract's standard connections.
 
     The track gets the vehicle's ``a`` and ``l0`` (see :func:`vehicle_geometry`; when the vehicle's parameters
@@ -106,6 +106,10 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
         ``NAME=VALUE;...`` of the nonlinear contact's other parameters (SI units).
     contact_substeps : int, optional
         Internal steps of the nonlinear contact per communication step (default: the FMU's, 1).
+    irregularity_lead_in : float
+        Length [m] over which the irregularities rise from zero to full size from the leading wheelset's
+        start position (the track's ``irregularity_lead_in``): the vehicle starts on the design track instead
+        of off the irregular rails' centre line. 0 (default) sets no parameter: the system of before.
 
     Raises
     ------
@@ -142,6 +146,7 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
     track = Component("track", str(fmu_dir / "BogieTrack.fmu"), {
         **choice_parameters("route", route, TRACK), **choice_parameters("irregularities", irregularities, TRACK),
         "seed": seed, "speed": speed, "start_distance": start_distance, "communication_step": step_size, **geometry,
+        **({"irregularity_lead_in": irregularity_lead_in} if irregularity_lead_in else {}),
         **(track_extra or {})}, "track")
     vehicle = Component("vehicle", str(fmu_dir / "BogieVehicle.fmu"), {
         **choice_parameters("preset", preset, VEHICLE), **({"overrides": overrides} if overrides else {}),
@@ -164,7 +169,7 @@ def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irr
 #: vehicle_parameters`, the plausibility of speed and conicity by :data:`bogie.analysis.limits.LIMITS`).
 RUN_OPTIONS = {"speed": "m/s", "conicity": "1", "preset": "", "overrides": "", "seed": "1",
                "step_size": "s", "stop_time": "s", "output_interval": "s", "contact": "", "friction": "1",
-               "contact_overrides": "", "contact_substeps": "1"}
+               "contact_overrides": "", "contact_substeps": "1", "irregularity_lead_in": "m"}
 #: the vehicle parameters of the contact model (checked by :func:`vehicle_fmu.contact_choice.contact_setting`)
 CONTACT_OPTIONS = ("contact", "friction", "contact_overrides", "contact_substeps")
 
@@ -240,6 +245,10 @@ def parameter_problems(values: dict, labels: dict | None = None, start_time: flo
                         .replace("stop_time:", f"{label('stop_time')}:")
                         for p in step_grid_problems(start_time, stop, step))
     problems.extend(_contact_problems(values, label))
+    lead_in = values.get("irregularity_lead_in")
+    if lead_in is not None and not (isinstance(lead_in, (int, float)) and not isinstance(lead_in, bool)
+                                    and math.isfinite(lead_in) and lead_in >= 0):
+        problems.append(f"{label('irregularity_lead_in')} must be a finite number >= 0 [m], got {lead_in!r}")
     interval = number("output_interval")
     if interval is not None and step is not None:
         n = interval / step
