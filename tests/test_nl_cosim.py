@@ -197,6 +197,18 @@ def test_cli_contact_parameters_need_the_nonlinear_contact(capsys, tmp_path):
     assert not (tmp_path / "out").exists() and not (tmp_path / "fmus").exists()
 
 
+def test_scenario_options_with_an_ssp_are_refused_not_lost(capsys, tmp_path):
+    # an .ssp scenario carries its own parameter values and experiment: --stop-time, --route, --contact,
+    # --irregularity-lead-in... would be silently ignored (they were: a 47 s run for --stop-time 3); refused up
+    # front by name, exit 2, nothing written (the file need not exist: the check comes first)
+    code, _, err = run_cli(capsys, "run", str(tmp_path / "system.ssp"), "--out", str(tmp_path / "out"),
+                           "--stop-time", "3", "--route", "turnout", "--contact", "nonlinear",
+                           "--irregularity-lead-in", "50")
+    assert code == 2
+    assert "--contact, --irregularity-lead-in, --route, --stop-time: not applicable to an .ssp scenario" in err
+    assert not (tmp_path / "out").exists()
+
+
 # ------------------------------------------------------------------------------------ FMU tier
 
 def _peak_y(d):

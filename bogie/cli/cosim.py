@@ -193,8 +193,20 @@ def _check_options(args):
         values.setdefault("step_size", DEFAULT_STEP_SIZE)
         values.setdefault("speed", DEFAULT_SPEED)
     problems = parameter_problems(values, OPTION_LABELS)
+    if args.scenario.endswith(".ssp"):  # the SSP holds the system's values: an option would be silently lost
+        ignored = sorted({SCENARIO_OPTION_LABELS.get(k, OPTION_LABELS.get(k, k)) for k in values
+                          if k not in ("controller", "output_interval")})
+        if ignored:
+            problems.append(f"{', '.join(ignored)}: not applicable to an .ssp scenario, whose parameter values and "
+                            "experiment are in the SSP (export another with bogie export-ssp, or edit it); only "
+                            "--controller and --output-interval apply")
     if problems:
         raise ParameterError(problems)
+
+
+#: The labels of the scenario options not in :data:`OPTION_LABELS` (the refusal of options for an .ssp).
+SCENARIO_OPTION_LABELS = {"route": "--route", "irregularities": "--irregularities", "algorithm": "--algorithm",
+                          "input_hold": "--input-hold"}
 
 
 @contextmanager
