@@ -65,6 +65,12 @@ def timed_run(system, out_dir):
             "step_size_s": res.summary["step_size_s"], "input_hold": res.summary["input_hold"]}
 
 
+def noop_of(system, noop):
+    """``system`` with every component replaced by its no-op twin (``noop``: component name -> FMU path)."""
+    return replace(system, components=tuple(replace(c, fmu_path=str(noop[c.name]), parameters={})
+                                            for c in system.components))
+
+
 def interleaved_best(configs, repeat, tmp):
     """Each configuration once per round, ``repeat`` rounds; the best round of each, with its real-time factor
     and cost per step [us]."""
@@ -95,18 +101,13 @@ def main(argv=None):
     fmus = tmp / "fmus"
     build_fmus(fmus)
     noop = build_noop(tmp / "noop")
-
-    def noop_of(system):
-        return replace(system, components=tuple(replace(c, fmu_path=str(noop[c.name]), parameters={})
-                                                for c in system.components))
-
     configs = {}
     for label, changes in (("default", {}), ("old-1ms", {"step_size": 1e-3, "input_hold": "zero-order"})):
         system = default_scenario(fmus, **changes)
         if args.stop_time:
             system = replace(system, stop_time=args.stop_time)
         configs[label] = system
-        configs[f"{label}-noop"] = noop_of(system)
+        configs[f"{label}-noop"] = noop_of(system, noop)
     best = interleaved_best(configs, args.repeat, tmp)
     result = {"configurations": best, "output_interval_s": OUTPUT_INTERVAL, "repeat": args.repeat,
               "ratio_to_noop": best["default"]["loop_s"] / best["default-noop"]["loop_s"],
@@ -161,8 +162,7 @@ def contact_benchmark(args):
         if args.stop_time:
             system = replace(system, stop_time=args.stop_time)
         configs[label] = system
-    configs["linear-noop"] = replace(configs["linear"], components=tuple(
-        replace(c, fmu_path=str(noop[c.name]), parameters={}) for c in configs["linear"].components))
+    configs["linear-noop"] = noop_of(configs["linear"], noop)
     best = interleaved_best(configs, args.repeat, tmp)
     ratio = best["nonlinear"]["loop_s"] / best["linear"]["loop_s"]
     result = {"configurations": best, "output_interval_s": OUTPUT_INTERVAL, "repeat": args.repeat,

@@ -428,27 +428,24 @@ def vehicle_summary(summary: dict, interfaces: dict) -> dict:
            "joint_b_changes": [c for c in changes if belongs(c["variable"], "vehicle", "jointB_state_")]}
     times = summary.get("max_abs_time_s", {})
 
-    def largest(prefix, key, unit):  # the largest peak of the vehicles' outputs named prefix*, and where/when
+    def largest(prefix, key, at_key, unit):  # the largest peak of the vehicles' outputs prefix*, where and when
         peaks = [(v, k) for k, v in mx.items() if belongs(k, "vehicle", prefix)]
         if not peaks:
             return False
         value, name = max(peaks)
         out[key] = value / unit
         if name in times:
-            out[key.rsplit("_", 1)[0] + "_at" if key.endswith(("_mm", "_mrad", "_kN")) else key + "_at"] = {
-                "time_s": times[name], "variable": name}
+            out[at_key] = {"time_s": times[name], "variable": name}
         return True
 
-    largest("lateral_displacement_", "max_abs_lateral_displacement_mm", MM)
-    largest("attack_angle_", "max_abs_attack_angle_mrad", MRAD)
-    flags = sorted({k for k in mx if belongs(k, "vehicle", "flange_force_")})
-    if flags:
+    largest("lateral_displacement_", "max_abs_lateral_displacement_mm", "max_abs_lateral_displacement_at", MM)
+    largest("attack_angle_", "max_abs_attack_angle_mrad", "max_abs_attack_angle_at", MRAD)
+    if largest("flange_force_", "max_flange_force_kN", "max_flange_force_at", KN):  # a vehicle with contact outputs
         start = summary.get("start_time_s", 0.0)
         out["flange_contact_time_s"] = flange_contact_time(
             [c for c in changes if belongs(c["variable"], "vehicle", "flange_contact_")], start,
             start + summary.get("simulated_time_s", 0.0))
-        largest("flange_force_", "max_flange_force_kN", KN)
-        if not largest("derailment_quotient_", "max_derailment_quotient", 1.0):
+        if not largest("derailment_quotient_", "max_derailment_quotient", "max_derailment_quotient_at", 1.0):
             out["max_derailment_quotient"] = None
     return out
 
