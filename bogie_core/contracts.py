@@ -23,7 +23,6 @@ __all__ = [
     "MODE_CONVENTIONAL", "MODE_PERFECT_STEERING", "MODE_RESTORING", "default_connections", "by_name",
     "interface_table_markdown", "ROUTE_CHOICES", "IRREGULARITY_CHOICES", "PRESET_CHOICES", "CHOICE_NUMBERS",
     "resolve_choice", "choice_parameters", "choice_range", "FMI_INTEGER_MAX", "CONTACT_CHOICES", "CONTACT_LINEAR",
-    "CONTACT_NONLINEAR",
 ]
 
 from bogie_core.names import (
@@ -106,7 +105,7 @@ CHOICE_NUMBERS = {"route": "route_number", "irregularities": "irregularities_num
 #: the vehicle's ``contact`` 1, 2, ...: the wheel-rail contact model (vehicle_fmu.contact; issue 12). An Integer
 #: choice without a String twin (a new parameter: numbered from 1 like the others, 0 is not a choice)
 CONTACT_CHOICES = ("linear", "nonlinear")
-CONTACT_LINEAR, CONTACT_NONLINEAR = 1, 2
+CONTACT_LINEAR = 1  # the contact choice numbers: 1 linear, 2 nonlinear (CONTACT_CHOICES order)
 #: Integer choice parameters that have no String parameter: name -> its choices
 INTEGER_CHOICES = {"contact": CONTACT_CHOICES}
 
@@ -156,7 +155,7 @@ def resolve_choice(values: dict, string_name: str, interface) -> tuple:
     if isinstance(number, bool) or not isinstance(number, int):
         return None, f"parameter {number_name}: must be an integer, got {number!r}"
     if number == 0:
-        return values[string_name], None
+        return values.get(string_name, by_name(interface)[string_name].start), None
     choices = by_name(interface)[number_name].choices
     if not 1 <= number <= len(choices):
         return None, f"parameter {number_name}: must be 0..{len(choices)}, got {number}"

@@ -222,7 +222,7 @@ class Master:
             self._instantiate(extract, tmp)
             self._initialise(t0, t0 + n_steps * h)
             columns = self._record_columns()
-            order = list(getattr(sysd, "order", None) or [c.name for c in sysd.components])
+            order = list(sysd.evaluation_order)
             loop = SteppingLoop(self.instances, order, sysd.algorithm, sysd.connections, self._monitored())
             csv_file = open(csv_path, "w", newline="")
             recorder = Recorder(self.instances, columns, csv_file)

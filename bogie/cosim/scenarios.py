@@ -40,10 +40,10 @@ from track_fmu.routes import parse_route
 from vehicle_fmu.parameters import parse_overrides, vehicle_parameters
 
 DEFAULT_SPEED = 80.0 * KMH  # m/s
-VEHICLE_PRESET = "model-2-set-2"  # the default vehicle preset
-#: The default communication step [s] (the one source: the SSD's and the FMUs' DefaultExperiment are written
-#: from it).
-DEFAULT_STEP_SIZE = 0.01
+VEHICLE_PRESET = by_name(VEHICLE)["preset"].start  # the default vehicle preset (the vehicle contract's)
+#: The default communication step [s]: the track contract's ``communication_step`` start (the SSD's and the FMUs'
+#: DefaultExperiment are written from it).
+DEFAULT_STEP_SIZE = by_name(TRACK)["communication_step"].start
 #: The Gauss-Seidel order of the standard system. The controller steps first (the vehicle then sees the commands
 #: and forces it has just computed from the vehicle's outputs at the start of the step) and the track last: the
 #: track is a function of time, so stepped first it would hand the vehicle its values and slopes at the *end*
@@ -74,7 +74,7 @@ def vehicle_geometry(preset: str, overrides: str = "") -> dict:
 
 
 def standard_system(fmu_dir=DEFAULT_DEST, *, name="system", route="default", irregularities="fra6", seed=1,
-                    speed=DEFAULT_SPEED, conicity=0.2, preset="model-2-set-2", overrides="", controller="curve-detection",
+                    speed=DEFAULT_SPEED, conicity=0.2, preset=VEHICLE_PRESET, overrides="", controller="curve-detection",
                     start_distance=20.0, stop_time=None, step_size=DEFAULT_STEP_SIZE, algorithm="jacobi",
                     input_hold="first-order", initial_joint_b=JOINT_B_LOCKED, contact="linear", friction=None,
                     contact_overrides="", contact_substeps=None, irregularity_lead_in=0.0, track_extra=None,
@@ -298,8 +298,7 @@ def system_parameter_problems(system, interfaces=None) -> list:
         if interface == "vehicle":
             values.update({k: c.parameters[k] for k in CONTACT_OPTIONS if k in c.parameters})
         if interface == "vehicle" and ("preset" in c.parameters or "preset_number" in c.parameters):
-            start = {name: by_name(VEHICLE)[name].start for name in ("preset", "preset_number", "overrides")}
-            preset, problem = resolve_choice({**start, **c.parameters}, "preset", VEHICLE)
+            preset, problem = resolve_choice(c.parameters, "preset", VEHICLE)
             if problem:
                 problems.append(f"component {c.name!r}: {problem}")
             else:
@@ -358,10 +357,8 @@ def geometry_problems(system, interfaces=None) -> list:
     problems = []
     for track_name, vehicle_name in sorted(pairs):
         track, vehicle = system.component(track_name), system.component(vehicle_name)
-        values = {name: vehicle_start[name].start for name in ("preset", "preset_number", "overrides")}
-        values.update(vehicle.parameters)
-        preset, problem = resolve_choice(values, "preset", VEHICLE)  # preset_number > 0 takes precedence
-        overrides = values["overrides"]
+        preset, problem = resolve_choice(vehicle.parameters, "preset", VEHICLE)  # preset_number > 0 first
+        overrides = vehicle.parameters.get("overrides", vehicle_start["overrides"].start)
         if problem:
             continue
         try:

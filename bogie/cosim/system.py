@@ -20,7 +20,7 @@ from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from bogie_core.contracts import INTERFACES
+from bogie_core.contracts import FMI_INTEGER_MAX, INTERFACES
 from bogie_core.errors import SystemDescriptionError
 
 __all__ = ["Component", "Connection", "SystemDescription", "structure_problems", "check_system",
@@ -437,7 +437,7 @@ def value_problem(vtype, value):
     elif vtype == "Integer":
         if not isinstance(value, int) or isinstance(value, bool):
             return f"an Integer needs an int, got {type(value).__name__} {value!r}"
-        if not -2**31 <= value < 2**31:
+        if not -FMI_INTEGER_MAX - 1 <= value <= FMI_INTEGER_MAX:
             return f"an Integer must fit in 32 bits, got {value!r}"
     elif vtype == "Boolean":
         if not isinstance(value, bool):
