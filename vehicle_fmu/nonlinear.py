@@ -171,17 +171,6 @@ class ContactCorrection:
         return np.array(F).reshape(2, nw), np.array(J).reshape(nw, 2, 4).transpose(1, 2, 0).copy()
 
 
-def _zero_order_hold(A, B, h):
-    """int_0^h e^{As} ds B (n, m) from one matrix exponential of [[A, B], [0, 0]] h (Van Loan)."""
-    n, m = B.shape
-    if m == 0:
-        return np.zeros((n, 0))
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n] = A * h
-    aug[:n, n:] = B * h
-    return scipy.linalg.expm(aug)[:n, n:]
-
-
 class ImplicitContactStepper:
     """One step of the implicit exponential integrator (see the module docstring).
 
@@ -260,9 +249,12 @@ class ImplicitContactStepper:
         Jf = self._full(self.J_ref)
         A_ref = self.A.copy()
         A_ref[:, self.z_index] += self.Bc @ Jf
-        Phi, G0, G1 = discretise_foh(A_ref, self.Bc, self.h)
+        # one matrix exponential for the contact columns (zero- and first-order hold) and the held inputs
+        nc = self.Bc.shape[1]
+        Phi, G0, G1 = discretise_foh(A_ref, np.hstack((self.Bc, self.Bu)), self.h)
         self.Phi = Phi
-        self.Gamma_u = _zero_order_hold(A_ref, self.Bu, self.h)  # of the inputs
+        self.Gamma_u = G0[:, nc:]  # of the inputs (zero-order hold)
+        G0, G1 = G0[:, :nc], G1[:, :nc]
         self.G_start = G0 - G1   # weight of g[k]
         self.G_end = G1          # weight of g[k+1]
         self.S_G_end = self.G_end[self.z_index]
@@ -622,7 +614,6 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.contact_parameters = contact
         self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
-        self._steppers = {}
         self._static_wheel_load = None  # Q [N] of wheel_forces() with the linear contact, computed once
         self._levers_deferred = False
         self._dQ = np.zeros((2, 4))
@@ -633,14 +624,15 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self._contact_input = force_input_matrix(self.model)[:, np.r_[0:8:2, 1:8:2]]
         self._reuse_floor = (1e-3, 1e-3 * self.speed / params.a0)  # scale floors of y [m] and psi' [rad/s]
 
-    def _stepper(self, cfg, h):
-        # one stepper per configuration object of the linear simulator's cache (which keeps them alive)
-        key = (id(cfg), h)
-        entry = self._steppers.get(key)
-        if entry is None:
-            entry = (cfg, ImplicitContactStepper(cfg["A"], cfg["B"], h, [(2 * i, 2 * i + 1) for i in range(4)]))
-            self._steppers[key] = entry
-        return entry[1]
+    @staticmethod
+    def _stepper(cfg):
+        # one stepper per configuration of the linear simulator's cache, kept in it: the same (canonical) step
+        # size as the configuration's matrices, so a host's jittered steps share it (never keyed on the exact h)
+        stepper = cfg.get("contact_stepper")
+        if stepper is None:
+            stepper = cfg["contact_stepper"] = ImplicitContactStepper(cfg["A"], cfg["B"], cfg["h"],
+                                                                       [(2 * i, 2 * i + 1) for i in range(4)])
+        return stepper
 
     def _wheelset_inputs(self):
         u = self._u
@@ -693,7 +685,7 @@ class NonlinearVehicleSimulator(VehicleSimulator):
 
     def _contact_step(self, h: float):
         cfg = self._configuration(h)
-        stepper = self._stepper(cfg, h)
+        stepper = self._stepper(cfg)
         u = self._u
         inputs = u[_CURVATURE_W].tolist() + u[_ALIGNMENT_W].tolist()
         z_start = self.x[stepper.z_index]

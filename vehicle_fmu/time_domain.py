@@ -345,7 +345,7 @@ class VehicleSimulator:
         # track inputs, the restoring force and locked angles held; the matrices per configuration, built once)
         G_u = self._G_u_fixed - E_eff @ self._S_frame
         E_ql = Eqt[:, locked].copy()
-        cfg = {"free": free, "any_free": any_free, "any_locked": any_locked,
+        cfg = {"h": h, "free": free, "any_free": any_free, "any_locked": any_locked,
                "free_idx": np.flatnonzero(free), "locked_idx": np.flatnonzero(locked),
                "E_eff": E_eff, "force_FB": force_FB, "E_ql": E_ql, "A": A, "B": B, "G_u": G_u,
                "Phi": Phi, "Gamma_u": Gamma @ G_u, "Gamma_du": Gamma1 @ G_u, "Gamma_FB": Gamma @ force_FB * d,
