@@ -615,7 +615,6 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         self.wheelset_contact = None if contact is None else nonlinear_contact(params, conicity, contact)
         self.correction = None if contact is None else ContactCorrection(self.wheelset_contact, conicity, speed)
         self._static_wheel_load = None  # Q [N] of wheel_forces() with the linear contact, computed once
-        self._levers_deferred = False
         self._dQ = np.zeros((2, 4))
         # what the last step's end value dQ[k+1] was evaluated at (see _start_value); None: not reusable
         self._dQ_x = self._dQ_inputs = self._dQ_jacobian = None
@@ -695,30 +694,16 @@ class NonlinearVehicleSimulator(VehicleSimulator):
         J_last = self._dQ_jacobian if reusable else None
         if stepper._predictor_source is not J_last:
             stepper.prime(J_last)
-        limit = self.divergence_limit
-        # the linear prediction is not the state: the divergence test and the lever angles and pin forces
-        # come after the correction
-        self.divergence_limit, self._levers_deferred = math.inf, True
-        try:
-            super().step(h)
-        finally:
-            self.divergence_limit, self._levers_deferred = limit, False
+        # the linear prediction is not the state: the lever angles, pin forces and the divergence test come
+        # after the correction
+        self._advance_step(h)
         u_end = self._u
         end = inputs if u_end is u else u_end[_CURVATURE_W].tolist() + u_end[_ALIGNMENT_W].tolist()
         self._dQ_x = None  # until the step has completed
         self.x, self._dQ = stepper.complete(self.x, z_start, dQ_start, self.correction, inputs[:4], inputs[4:],
                                             None, end[:4], end[4:])
         self._dQ_x, self._dQ_inputs, self._dQ_jacobian = self.x, end, stepper.last_jacobian
-        if self._rate_inputs is not None:
-            VehicleSimulator._update_levers(self, *self._rate_inputs)
-        if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
-            raise InstabilityError(self._instability_message(cfg))
-
-    def _update_levers(self, cfg, u, restoring, theta_lock):
-        # within a contact step the linear simulator's own update would see the linear prediction: skipped,
-        # the contact step makes it at the corrected state
-        if not self._levers_deferred:
-            VehicleSimulator._update_levers(self, cfg, u, restoring, theta_lock)
+        self._finish_step(cfg)
 
     @property
     def xdot(self) -> np.ndarray:

@@ -414,6 +414,11 @@ class VehicleSimulator:
         enters the lock tolerance inside the step locks at that instant (the step is split there); afterwards
         the inputs are those at the end of the step.
         """
+        self._finish_step(self._advance_step(h))
+
+    def _advance_step(self, h: float):
+        """The state after h [s] (:meth:`step` without its lever update and divergence test); returns the
+        configuration at the end of the step."""
         u, du = self._u, self._du
         if RESTORING in self.lever_state.tolist():
             x, u_end, cfg, restoring, theta_lock = self._step_with_locking(h, u, du)
@@ -422,7 +427,12 @@ class VehicleSimulator:
         self.x = x
         self._u, self._inputs = u_end, None
         self._rate_inputs = (cfg, u_end, restoring, theta_lock)  # x' = A x + B Q, only when an output needs it
-        self._update_levers(cfg, u_end, restoring, theta_lock)
+        return cfg
+
+    def _finish_step(self, cfg):
+        """The levers' angles, pin forces and locking at the state of the step just made, then the divergence
+        test (named after configuration ``cfg``)."""
+        self._update_levers(*self._rate_inputs)
         limit = self.divergence_limit
         if not all(abs(y) <= limit for y in self.x[0:8:2].tolist()):  # also catches NaN
             raise InstabilityError(self._instability_message(cfg))
