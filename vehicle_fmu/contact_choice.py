@@ -36,6 +36,14 @@ def parse_contact_overrides(text: str) -> dict:
         Every malformed item, non-numeric value, unknown name (with a hint) or ``friction`` at once, each naming
         ``contact_overrides`` and the item.
     """
+    values, problems = _contact_items(text)
+    if problems:
+        raise ParameterError(problems)
+    return values
+
+
+def _contact_items(text: str) -> tuple:
+    """(the well-formed items {name: value}, the problems of the others) of :func:`parse_contact_overrides`."""
     from .parameters import did_you_mean
 
     problems, out = [], {}
@@ -61,9 +69,7 @@ def parse_contact_overrides(text: str) -> dict:
             out[name] = float(value)
         except ValueError:
             problems.append(f"parameter contact_overrides: value {value.strip()!r} of {name} is not a number")
-    if problems:
-        raise ParameterError(problems)
-    return out
+    return out, problems
 
 
 def contact_setting(values: dict) -> tuple:
@@ -95,20 +101,8 @@ def contact_setting(values: dict) -> tuple:
     substeps = v["contact_substeps"]
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         problems.append(f"parameter contact_substeps: must be an integer >= 1, got {substeps!r}")
-    overrides = {}
-    try:
-        overrides = parse_contact_overrides(v["contact_overrides"])
-    except ParameterError as exc:
-        problems.extend(exc.problems)
-        # the well-formed items are still checked below (every problem at once)
-        overrides = {}
-        for item in str(v["contact_overrides"]).split(";"):
-            name, eq, value = item.partition("=")
-            try:
-                if eq and name.strip() in CONTACT_PARAMETER_SPECS and name.strip() != "friction":
-                    overrides[name.strip()] = float(value)
-            except ValueError:
-                pass
+    overrides, item_problems = _contact_items(v["contact_overrides"])  # the well-formed items are still checked
+    problems.extend(item_problems)
     contact = None
     try:
         contact = contact_parameters({**overrides, **({} if friction is None else {"friction": float(friction)})})

@@ -444,12 +444,10 @@ class VehicleSimulator:
         if du is not None:
             x += cfg["Gamma_du"] @ (h * du)
             u_end = u + h * du
-        restoring = theta_lock = None
-        if cfg["any_free"]:
-            restoring = self.restoring[cfg["free_idx"]]
+        restoring, theta_lock = self._held(cfg)
+        if restoring is not None:
             x += cfg["Gamma_FB"] @ restoring
-        if cfg["any_locked"]:
-            theta_lock = self.theta_lock[cfg["locked_idx"]]
+        if theta_lock is not None:
             x += cfg["Gamma_L"] @ theta_lock
         return x, u_end, cfg, restoring, theta_lock
 
@@ -592,7 +590,6 @@ class VehicleSimulator:
                     + [f"pin_force_out_L{i}" for i in range(1, 5)] + [f"acceleration_{c}" for c in "ABCDE"]
                     + [f"stroke_primary_w{i}" for i in range(1, 5)]
                     + ["stroke_secondary_TL", "stroke_secondary_TR", "relative_yaw_TL", "relative_yaw_TR"])
-    _INTEGER_OUTPUTS = frozenset(f"jointB_state_L{i}" for i in range(1, 5))
 
     def output_vector(self) -> np.ndarray:
         """Every output in :attr:`OUTPUT_NAMES` order (joint-B states as floats)."""
