@@ -37,7 +37,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bogie.cosim.build import build_fmus  # noqa: E402
+from bogie.cosim.build import build_fmus, build_script_fmu  # noqa: E402
 from bogie.cosim.scenarios import DEFAULT_STEP_SIZE, default_scenario, run_system  # noqa: E402
 
 NOOP = {"vehicle": "NoopVehicle", "track": "NoopTrack", "controller": "NoopController"}
@@ -45,15 +45,13 @@ OUTPUT_INTERVAL = 0.01
 
 
 def build_noop(dest: Path) -> dict:
-    from pythonfmu.builder import FmuBuilder
-
     from bogie.cosim.fmu_binary import patch_fmu
 
     here = Path(__file__).resolve().parent / "noop"
     out = {}
     for comp in NOOP:
         script = here / f"noop_{comp}_slave.py"
-        out[comp] = patch_fmu(FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / "bogie_core"]))
+        out[comp] = patch_fmu(build_script_fmu(script, dest, [ROOT / "bogie_core"]))
     return out
 
 

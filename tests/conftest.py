@@ -1,5 +1,4 @@
 """Shared fixtures. The FMU tier builds every FMU exactly once per test session."""
-import sys
 
 import pytest
 
@@ -10,11 +9,7 @@ def built_fmus(tmp_path_factory):
     from bogie.cosim.build import build_fmus
 
     dest = tmp_path_factory.mktemp("fmus")
-    saved = list(sys.path)
-    try:
-        return {name: path for name, path in build_fmus(dest).items()}
-    finally:
-        sys.path[:] = saved  # pythonfmu's builder leaves the script folder on sys.path
+    return build_fmus(dest)
 
 
 @pytest.fixture(scope="session")

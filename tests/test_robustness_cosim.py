@@ -288,19 +288,13 @@ class InterruptingController(ControllerSlave):
 
 @pytest.fixture(scope="module")
 def interrupting_controller(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    from bogie.cosim.build import default_experiment, fmu_variables
+    from bogie.cosim.build import build_script_fmu, default_experiment, fmu_variables
     from bogie.cosim.model_description import finish_fmu
 
     d = tmp_path_factory.mktemp("interrupting")
     script = d / "interrupting_controller_slave.py"
     script.write_text(_INTERRUPTING_SLAVE)
-    saved = list(sys.path)
-    try:
-        path = FmuBuilder.build_FMU(script, dest=d, project_files=[ROOT / "controller_fmu", ROOT / "bogie_core"])
-    finally:
-        sys.path[:] = saved
+    path = build_script_fmu(script, d, [ROOT / "controller_fmu", ROOT / "bogie_core"])
     return finish_fmu(path, fmu_variables("ControllerAlwaysFree"), default_experiment(), "interrupting")
 
 

@@ -115,12 +115,11 @@ def test_many_instantiations_in_one_process(built_fmus, tmp_path):
     import sys
     import textwrap
 
-    from pythonfmu.builder import FmuBuilder
-
+    from bogie.cosim.build import build_script_fmu
     from bogie.cosim.fmu_binary import patch_fmu
 
-    noop = patch_fmu(FmuBuilder.build_FMU(ROOT / "benchmarks" / "noop" / "noop_vehicle_slave.py", dest=tmp_path,
-                                          project_files=[ROOT / "bogie_core"]))  # exits cleanly (issue 8)
+    noop = patch_fmu(build_script_fmu(ROOT / "benchmarks" / "noop" / "noop_vehicle_slave.py", tmp_path,
+                                         [ROOT / "bogie_core"]))  # exits cleanly (issue 8)
     paths = [str(noop), str(built_fmus["BogieTrack"]), str(built_fmus["BogieVehicle"])]
     script = textwrap.dedent(f"""
         import gc

@@ -76,14 +76,14 @@ PROBE_SCRIPT = textwrap.dedent('''
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory, built_fmus):
-    from pythonfmu.builder import FmuBuilder
+    from bogie.cosim.build import build_script_fmu
 
     d = tmp_path_factory.mktemp("ssp_fmus")
     track = built_fmus["BogieTrack"]
     src = d / "src"
     src.mkdir()
     (src / "ssp_probe_slave.py").write_text(PROBE_SCRIPT)   # unique module name (one interpreter, G1)
-    probe = FmuBuilder.build_FMU(src / "ssp_probe_slave.py", dest=d)
+    probe = build_script_fmu(src / "ssp_probe_slave.py", d, [])
     return {"track": Path(track), "probe": Path(probe)}
 
 

@@ -511,7 +511,7 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
                              speed_step: float = 10.0 * KMH, speed_tolerance: float = 0.5 * KMH,
                              disturbance: float = 6e-3, stage_duration: float = 3.0, window: float = 0.75,
                              first_stage_duration: float = 6.0, h: float = 2e-3, wheelset: int | None = None,
-                             amplitude_floor: float = 1e-4) -> BifurcationResult:
+                             amplitude_floor: float = 1e-4, linear=None) -> BifurcationResult:
     """Nonlinear critical speed by a stepped decelerating run (see the module docstring).
 
     Parameters
@@ -542,6 +542,10 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
         Monitored wheelset (1..4); None: all (either bogie hunting counts).
     amplitude_floor : float
         Smallest extrapolated amplitude that counts as a persisting cycle [m] (:class:`HuntingStage`).
+    linear : CriticalSpeedResult, optional
+        The linear critical speed of ``model`` at ``conicity`` when the caller has it
+        (:func:`bogie.analysis.stability.critical_speed`, e.g. with its own scan options); default computed here
+        with the default options.
     """
     problems = positive_problems((("conicity", conicity), ("stop_speed", stop_speed), ("speed_step", speed_step),
                                   ("speed_tolerance", speed_tolerance), ("stage_duration", stage_duration),
@@ -549,7 +553,7 @@ def nonlinear_critical_speed(model, conicity: float, contact: ContactParameters 
     if problems:
         raise ParameterError(problems)
     contact = contact or ContactParameters()
-    lin = critical_speed(model, conicity, classify=False)
+    lin = critical_speed(model, conicity, classify=False) if linear is None else linear
     v_lin = lin.critical_speed  # [m/s] or None
     if start_speed is None:
         start_speed = 1.25 * v_lin if v_lin else 150.0

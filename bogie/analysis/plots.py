@@ -100,24 +100,6 @@ def plot_ride(results, path, title=""):
     _save(fig, path)
 
 
-def plot_equivalent_conicity(reports, path, labels=None, title=""):
-    """Equivalent conicity against amplitude [mm], one curve per :func:`conicity_report`."""
-    if isinstance(reports, dict):
-        reports = [reports]
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for k, r in enumerate(reports):
-        label = labels[k] if labels else None
-        ax.plot(np.array(r["amplitude_m"]) * 1e3, r["equivalent_conicity"], "o-", label=label)
-    ax.set_xlabel("amplitude [mm]")
-    ax.set_ylabel("equivalent conicity [-]")
-    ax.grid(True)
-    if labels:
-        ax.legend(fontsize=8)
-    ax.set_title(title)
-    _save(fig, path)
-    return path
-
-
 def plot_bifurcation(results, path, title=""):
     """Bifurcation diagram: limit-cycle amplitude [mm] against speed [km/h], one curve per result.
 

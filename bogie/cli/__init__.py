@@ -492,7 +492,8 @@ def _cmd_stability_nonlinear(args, model, contact, kw):
 
     results = [critical_speed(model, lam, **kw) for lam in args.conicity]
     bif = [nonlinear_critical_speed(model, lam, contact, speed_step=args.speed_step_kmh * KMH,
-                                    speed_tolerance=args.nonlinear_tolerance_kmh * KMH) for lam in args.conicity]
+                                    speed_tolerance=args.nonlinear_tolerance_kmh * KMH, linear=lin)
+           for lam, lin in zip(args.conicity, results)]
     if args.plot:
         from bogie.analysis.plots import plot_bifurcation  # matplotlib: loaded only for --plot
 

@@ -55,8 +55,6 @@ def default_experiment() -> tuple:
 
 def build_fmu(name: str, dest: str | Path = DEFAULT_DEST) -> Path:
     """Build FMU ``name`` (a key of :data:`FMU_SOURCES`) into ``dest``; returns the .fmu path."""
-    from pythonfmu.builder import FmuBuilder
-
     from bogie_core.errors import UnknownNameError
 
     if name not in FMU_SOURCES:
@@ -64,13 +62,27 @@ def build_fmu(name: str, dest: str | Path = DEFAULT_DEST) -> Path:
     script, packages = FMU_SOURCES[name]
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    path = FmuBuilder.build_FMU(ROOT / script, dest=dest, project_files=[ROOT / p for p in packages],
-                                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+    path = build_script_fmu(ROOT / script, dest, [ROOT / p for p in packages], canGetAndSetFMUstate=True,
+                            canSerializeFMUstate=True)
     from bogie.cosim.model_description import finish_fmu
     from fmpy import read_model_description
 
     description = read_model_description(str(path), validate=False).description or ""
     return finish_fmu(path, fmu_variables(name), default_experiment(), description)
+
+
+def build_script_fmu(script, dest, project_files, **options) -> Path:
+    """pythonfmu's ``FmuBuilder.build_FMU`` of ``script`` into ``dest``, leaving ``sys.path`` as it was (the
+    builder puts the script's folder on it)."""
+    import sys
+
+    from pythonfmu.builder import FmuBuilder
+
+    saved = list(sys.path)
+    try:
+        return FmuBuilder.build_FMU(script, dest=dest, project_files=project_files, **options)
+    finally:
+        sys.path[:] = saved
 
 
 def build_fmus(dest: str | Path = DEFAULT_DEST, names=None) -> dict:

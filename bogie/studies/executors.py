@@ -242,11 +242,7 @@ def ensure_fmus(study, fmu_dir) -> None:
     missing = [n for n in need if not (fmu_dir / f"{n}.fmu").is_file()]
     if missing:
         print(f"building {', '.join(missing)} into {fmu_dir} ...", file=sys.stderr)
-        saved = list(sys.path)
-        try:
-            build_fmus(fmu_dir, missing)
-        finally:
-            sys.path[:] = saved
+        build_fmus(fmu_dir, missing)
 
 
 def fmu_bundle(study, fmu_dir) -> dict:

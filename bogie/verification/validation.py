@@ -22,7 +22,7 @@ import numpy as np
 
 from bogie.analysis.curving import steady_curving, unconstrained_attack_angle
 from bogie.analysis.ride import ride_response
-from bogie.analysis.stability import critical_speed, minimum_conicities
+from bogie.analysis.stability import critical_speed, critical_speed_map, minimum_conicities
 from bogie.units import KMH, MG, to_kmh
 from vehicle_fmu.assembly import LOCKED_FORMS, build_vehicle, locked_yaw_stiffnesses
 from vehicle_fmu.parameters import effective_stiffnesses, vehicle_parameters
@@ -205,12 +205,8 @@ def fig_7_15_alpha_sensitivity(alphas=FIG_7_15_ALPHAS, conicities=FIG_7_15_CONIC
     dict
         ``{form: array (len(conicities), len(alphas))}`` [m/s], NaN where stable to 150 m/s.
     """
-    out = {}
-    for form in LOCKED_FORMS:
-        grid = [[critical_speed(build_vehicle(vehicle_parameters("model-1-set-2", alpha=a), "locked", form), lam,
-                                classify=False).critical_speed for a in alphas] for lam in conicities]
-        out[form] = np.array([[np.nan if v is None else v for v in row] for row in grid])
-    return out
+    return {form: critical_speed_map(vehicle_parameters("model-1-set-2"), "alpha", alphas, "conicity", conicities,
+                                     joint_b="locked", locked_form=form).critical_speed for form in LOCKED_FORMS}
 
 
 def locked_forms_markdown() -> str:
