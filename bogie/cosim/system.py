@@ -376,6 +376,37 @@ def _slave_script_problems(z, names, module, depth=3) -> list:
     return problems
 
 
+_FMU_FILES = {}  # (path as given, resolved path, size, mtime) -> (problems, variables or None) of the file
+
+
+def _fmu_file(fmu_path) -> tuple:
+    """(problems without the component's name, {name: (type, causality)} or None) of one FMU file; cached per
+    file version, so the run's check and the interface matching before it read an archive once."""
+    path = Path(fmu_path)
+    if not path.exists():
+        return (f"FMU file {fmu_path!r} not found",), None
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        return (f"{fmu_path!r} is not an FMU (an FMU is a zip archive with a modelDescription.xml)",), None
+    st = path.stat()
+    key = (str(fmu_path), str(path.resolve()), st.st_size, st.st_mtime_ns)
+    found = _FMU_FILES.get(key)
+    if found is None:
+        found = _FMU_FILES[key] = _read_fmu_file(path, fmu_path)
+    return found
+
+
+def _read_fmu_file(path, fmu_path) -> tuple:
+    xml_problems = _model_description_xml_problems(path)
+    if xml_problems:
+        return tuple(xml_problems), None
+    try:
+        md = model_description(path)
+    except Exception as exc:  # a malformed FMU: fmpy's message
+        return (f"cannot read the modelDescription of {fmu_path!r}: {exc}",), None
+    archive = fmu_archive_problems(path, md)
+    return tuple(archive), (None if archive else fmu_variables(path))
+
+
 def _read_fmus(system, skip=()):
     """{component name: variables or None} and the problems of the FMU files."""
     problems, variables, by_path = [], {}, {}
@@ -383,28 +414,8 @@ def _read_fmus(system, skip=()):
         if not isinstance(c, Component) or c.name in skip:
             continue
         if c.fmu_path not in by_path:
-            path = Path(c.fmu_path)
-            if not path.exists():
-                problems.append(f"component {c.name!r}: FMU file {c.fmu_path!r} not found")
-                by_path[c.fmu_path] = None
-            elif not path.is_file() or not zipfile.is_zipfile(path):
-                problems.append(f"component {c.name!r}: {c.fmu_path!r} is not an FMU (an FMU is a zip archive "
-                                "with a modelDescription.xml)")
-                by_path[c.fmu_path] = None
-            elif xml_problems := _model_description_xml_problems(path):
-                problems.extend(f"component {c.name!r}: {p}" for p in xml_problems)
-                by_path[c.fmu_path] = None
-            else:
-                try:
-                    md = model_description(path)
-                except Exception as exc:  # a malformed FMU: fmpy's message
-                    problems.append(f"component {c.name!r}: cannot read the modelDescription of "
-                                    f"{c.fmu_path!r}: {exc}")
-                    by_path[c.fmu_path] = None
-                else:
-                    archive = fmu_archive_problems(path, md)
-                    problems.extend(f"component {c.name!r}: {p}" for p in archive)
-                    by_path[c.fmu_path] = None if archive else fmu_variables(path)
+            file_problems, by_path[c.fmu_path] = _fmu_file(c.fmu_path)
+            problems.extend(f"component {c.name!r}: {p}" for p in file_problems)
         variables[c.name] = by_path[c.fmu_path]
     return variables, problems
 
