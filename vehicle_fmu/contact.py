@@ -759,21 +759,9 @@ class WheelsetContact:
                                      Y_right=a[5], Q=self.Q, xi_x=a[6], xi_y=a[7], saturation=a[8])
 
     def generalised_forces(self, y, psi, ydot, psidot, speed, curvature=0.0):
-        """(F_y [N], M_z [N*m]) only: the cheap path of :meth:`forces` for time stepping."""
-        p, c = self.params, self.contact
-        y = np.asarray(y, float)
-        xi_x = self.geometry.rolling_radius_difference(y) / (2.0 * p.r0) + p.a0 * psidot / speed + p.a0 * curvature
-        xi_y = ydot / speed - psi
-        fx, fy = -p.f11 * xi_x, -p.f22 * xi_y
-        if self.saturation:
-            eps = shen_hedrick_elkins_factor(np.hypot(fx, fy) * (1.0 / (c.friction * self.Q)))
-            fx, fy = eps * fx, eps * fy
-        lateral = 2.0 * fy
-        if self._angle_term:
-            lateral = lateral - self.Q * self.geometry.contact_angle_difference(y)
-        if self.flange:
-            lateral = lateral - np.sign(y) * c.flange_stiffness * np.maximum(np.abs(y) - p.flange_clearance, 0.0)
-        return lateral, 2.0 * p.a0 * fx
+        """(F_y [N], M_z [N*m]) on the wheelsets: ``lateral`` and ``yaw`` of :meth:`forces`."""
+        f = self.forces(y, psi, ydot, psidot, speed, curvature)
+        return f.lateral, f.yaw
 
     def correction_forces(self, y, psi, ydot, psidot, speed, curvature, conicity):
         """(F_y, M_z) of :meth:`generalised_forces` less the linear ones of :func:`linear_wheelset_forces` at
