@@ -423,12 +423,18 @@ def apply_alpha(params, alpha: float):
     l1, l2, l3, l4 = lever_lengths(params)
     ke = effective_stiffnesses(params).get("ke1")
     if params.vehicle_type == "model-1":
-        k_w = ke * (l1 ** 2 + l2 ** 2 * alpha)
-        return params.replace(k_wo=k_w, k_wi=k_w, k_bo=k_w / alpha, k_bi=k_w / alpha)
+        return _linkage_springs(params, ke * (l1 ** 2 + l2 ** 2 * alpha), alpha)
     if params.vehicle_type == "model-2":
-        k_w = ke * ((l1 + l3) ** 2 + (l3 ** 2 + l2 ** 2) * alpha)
-        return params.replace(k_wo=k_w, k_wi=k_w, k_boi=k_w / alpha)
+        return _linkage_springs(params, ke * ((l1 + l3) ** 2 + (l3 ** 2 + l2 ** 2) * alpha), alpha)
     raise ParameterError(f"--alpha applies to Model I and Model II presets only, not {params.vehicle_type!r}")
+
+
+def _linkage_springs(params, k_w, alpha):
+    """``params`` with the wheelset-side linkage springs k_w and the carbody-side ones k_w / alpha (Model I: k_bo,
+    k_bi; Model II: k_boi) [N/m]."""
+    if params.vehicle_type == "model-1":
+        return params.replace(k_wo=k_w, k_wi=k_w, k_bo=k_w / alpha, k_bi=k_w / alpha)
+    return params.replace(k_wo=k_w, k_wi=k_w, k_boi=k_w / alpha)
 
 
 def vehicle_parameters(preset: str = "model-1-set-2", overrides: Mapping[str, float] | None = None,
@@ -595,6 +601,4 @@ def _set_locked_yaw_stiffness(params, k_ppsi_locked, alpha=None):
         if not getattr(params, kb_name) > 0:
             raise ParameterError("k_ppsi_locked without alpha needs a carbody-side spring > 0 to keep their ratio")
         alpha = params.k_wo / getattr(params, kb_name)
-    if params.vehicle_type == "model-1":
-        return params.replace(k_wo=k_w, k_wi=k_w, k_bo=k_w / alpha, k_bi=k_w / alpha)
-    return params.replace(k_wo=k_w, k_wi=k_w, k_boi=k_w / alpha)
+    return _linkage_springs(params, k_w, alpha)
