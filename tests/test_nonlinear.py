@@ -688,3 +688,18 @@ def test_the_end_value_of_a_step_sees_the_inputs_at_its_end():
     dQ = ContactCorrection(sim.wheelset_contact, LAM, v)(Z, u1[0:4], u1[29:33])
     expected = linear_rates + force_input_matrix(sim.model)[:, np.r_[0:8:2, 1:8:2]] @ dQ.reshape(-1)
     np.testing.assert_allclose(rates[n:], expected[n:], rtol=0, atol=1e-6 * np.abs(expected[n:]).max())
+
+
+def test_jittered_steps_share_one_contact_stepper():
+    # hosts step with h = t_next - t (project brief: never key a cache on the exact step size): 2000 steps of
+    # nominally 5 ms with last-bit jitter in one joint-B configuration use one contact stepper (one matrix
+    # exponential), like the linear matrices; the stepper was keyed on the exact h before (13 of them here; fails on that code)
+    sim = NonlinearVehicleSimulator(CONV, 55.0, LAM, contact=ContactParameters(), initial_joint_b=FREE)
+    sim.x = initial_disturbance(CONV, 3e-3)
+    t = np.arange(2001) * 0.005
+    steps = np.diff(t)
+    assert len(set(steps.tolist())) > 1  # the jitter is there
+    for h in steps:
+        sim.step(float(h))
+    steppers = {id(cfg["contact_stepper"]) for cfg in sim._cache.values() if "contact_stepper" in cfg}
+    assert len(sim._cache) == 1 and len(steppers) == 1
